@@ -1,0 +1,5 @@
+import sys
+
+from zeigler.cli import main
+
+sys.exit(main())

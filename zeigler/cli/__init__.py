@@ -1,0 +1,59 @@
+"""The ``zeigler`` command line: a thin layer that parses arguments, calls the library, maps errors to exit codes (STYLE §10)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from rulelang.errors import ZeiglerError
+
+__all__ = ["main"]
+
+#: subcommand name -> module in this package exposing ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
+COMMANDS = {
+    "check": "zeigler.cli.check",
+    "fmt": "zeigler.cli.fmt",
+    "convert": "zeigler.cli.convert",
+    "explain": "zeigler.cli.explain",
+    "evolve": "zeigler.cli.evolve",
+    "run": "zeigler.cli.run",
+    "show": "zeigler.cli.show",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits 2 with a one-line hint (its default), never a traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="zeigler", description="Evolvable rule systems: check, run and evolve rule files.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, modname in COMMANDS.items():
+        mod = importlib.import_module(modname)
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``zeigler`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args))
+    except ZeiglerError as e:
+        print(e.format(), file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

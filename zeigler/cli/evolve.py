@@ -1,0 +1,17 @@
+"""`zeigler evolve` (placeholder until its issue lands)."""
+
+from __future__ import annotations
+
+import argparse
+
+from rulelang.errors import ZeiglerError
+
+HELP = "evolve (not yet available)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("args", nargs="*")
+
+
+def run(args: argparse.Namespace) -> int:
+    raise ZeiglerError("zeigler evolve is not available yet")
