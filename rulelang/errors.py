@@ -9,6 +9,7 @@ expected, and show themselves in one consistent form.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 __all__ = [
     "ErrorList",
@@ -58,6 +59,24 @@ class SourceError(ZeiglerError):
         self.expected = tuple(expected)
         self.hint = hint
 
+    def __reduce__(self) -> tuple[object, ...]:
+        # Keyword-only arguments: rebuild through a helper so the error crosses process boundaries.
+        return (
+            _rebuild_source_error,
+            (
+                type(self),
+                self.message,
+                {
+                    "file": self.file,
+                    "line": self.line,
+                    "column": self.column,
+                    "source_line": self.source_line,
+                    "expected": self.expected,
+                    "hint": self.hint,
+                },
+            ),
+        )
+
     @property
     def location(self) -> str:
         return f"{self.file}:{self.line}:{self.column}"
@@ -78,6 +97,12 @@ class SourceError(ZeiglerError):
         return "\n".join(out)
 
 
+def _rebuild_source_error(
+    cls: type[SourceError], message: str, fields: dict[str, Any]
+) -> SourceError:
+    return cls(message, **fields)
+
+
 class RuleSyntaxError(SourceError):
     """Raised when rule text does not follow the grammar."""
 
@@ -92,6 +117,9 @@ class ErrorList(ZeiglerError):
     def __init__(self, errors: Sequence[SourceError]) -> None:
         self.errors = tuple(errors)
         super().__init__("\n".join(str(e) for e in self.errors))
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (type(self), (self.errors,))
 
     def format(self) -> str:
         return "\n".join(e.format() for e in self.errors)
