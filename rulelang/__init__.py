@@ -1,4 +1,4 @@
-"""rulelang: the rule language (grammar, AST, printer, schema validation) and its inference engine."""
+"""rulelang: the rule language (grammar, AST, printer, validation) and its inference engine."""
 
 from rulelang.ast import (
     Action,
@@ -11,6 +11,16 @@ from rulelang.ast import (
     Setting,
     Span,
 )
+from rulelang.engine import (
+    BatchInference,
+    CoverConfig,
+    Decision,
+    Engine,
+    EngineConfig,
+    FrozenPolicy,
+    InferenceStats,
+    make_cover_rule,
+)
 from rulelang.errors import (
     ErrorList,
     RuleSemanticError,
@@ -18,7 +28,18 @@ from rulelang.errors import (
     SourceError,
     ZeiglerError,
 )
+from rulelang.matcher import (
+    CompiledMatcher,
+    ReferenceMatcher,
+    Strategy,
+    reference_winner,
+)
+from rulelang.parser import check, parse, parse_file, parse_with_comments
+from rulelang.printer import FileComments, format_rule, format_rule_set
 from rulelang.schema import Domain, Schema, Variable
+from rulelang.table import Table, from_table, read_table, to_table
+from rulelang.trace import Trace, TraceStep, render_trace
+from rulelang.validate import find_errors, validate
 
 __all__ = [
     "Action",
@@ -38,4 +59,36 @@ __all__ = [
     "Span",
     "Variable",
     "ZeiglerError",
+]
+__all__ += [
+    "BatchInference",
+    "CompiledMatcher",
+    "CoverConfig",
+    "Decision",
+    "Engine",
+    "EngineConfig",
+    "FrozenPolicy",
+    "InferenceStats",
+    "ReferenceMatcher",
+    "Strategy",
+    "Trace",
+    "TraceStep",
+    "make_cover_rule",
+    "reference_winner",
+    "render_trace",
+]
+__all__ += [
+    "FileComments",
+    "Table",
+    "check",
+    "find_errors",
+    "format_rule",
+    "format_rule_set",
+    "from_table",
+    "parse",
+    "parse_file",
+    "parse_with_comments",
+    "read_table",
+    "to_table",
+    "validate",
 ]

@@ -1,17 +1,68 @@
-"""`zeigler convert` (placeholder until its issue lands)."""
+"""`zeigler convert FILE --to table|rule [-o OUT]`: between rule files and the section 4.4.1 table.
+
+``--to table`` reads a rule file and writes a table; ``--to rule`` reads a
+table and writes a rule file. Nothing is lost either way: comments travel
+with their rules, and a table row's mark (``*``/``#``) becomes a ``# mark *``
+comment above the rule and back. A rule that is not a table row (an interval,
+a sensor left out, a sequence) is an error naming its line. Output goes to
+stdout, or atomically to ``-o OUT``.
+"""
 
 from __future__ import annotations
 
 import argparse
+import re
+import sys
 
-from rulelang.errors import ZeiglerError
+from rulelang.parser import parse_with_comments, read_text
+from rulelang.printer import FileComments, format_rule_set
+from rulelang.table import read_table, to_table
+from zeigler.cli.fmt import write_atomic
+from zeigler.robot_schema import robot_schema
 
-HELP = "convert (not yet available)"
+HELP = "convert between rule files and the dissertation's rule table"
+
+_MARK = re.compile(r"mark ([*#])")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("args", nargs="*")
+    parser.add_argument("file", metavar="FILE")
+    parser.add_argument("--to", required=True, choices=("table", "rule"), help="output format")
+    parser.add_argument("-o", "--output", metavar="OUT", help="write here instead of stdout")
+
+
+def rule_to_table(text: str, file: str) -> str:
+    schema = robot_schema()
+    rs, comments = parse_with_comments(text, file=file, schema=schema)
+    marks: list[str] = []
+    per_rule: dict[int, tuple[str, ...]] = {}
+    for i in range(len(rs.rules)):
+        lines = list(comments.rules.get(i, ()))
+        found = [c for c in lines if _MARK.fullmatch(c)]
+        marks.append(_MARK.fullmatch(found[0]).group(1) if found else "")  # type: ignore[union-attr]
+        if found:
+            lines.remove(found[0])
+        if lines:
+            per_rule[i] = tuple(lines)
+    fc = FileComments(comments.preamble, per_rule, comments.trailer)
+    return to_table(rs, schema, marks=marks, comments=fc)
+
+
+def table_to_rule(text: str, file: str) -> str:
+    table = read_table(text, robot_schema(), file=file)
+    per_rule = {i: tuple(cs) for i, cs in table.comments.rules.items()}
+    for i, mark in enumerate(table.marks):
+        if mark:
+            per_rule[i] = (f"mark {mark}", *per_rule.get(i, ()))
+    fc = FileComments(table.comments.preamble, per_rule, table.comments.trailer)
+    return format_rule_set(table.rule_set, comments=fc)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise ZeiglerError("zeigler convert is not available yet")
+    text = read_text(args.file)
+    out = rule_to_table(text, args.file) if args.to == "table" else table_to_rule(text, args.file)
+    if args.output:
+        write_atomic(args.output, out)
+    else:
+        sys.stdout.write(out)
+    return 0

@@ -1,0 +1,718 @@
+"""The production system (SPEC §3): match → conflict resolution → act, frozen states, statistics.
+
+:class:`Engine` decides one state at a time (:meth:`Engine.decide`, used by
+``zeigler explain`` and traces); :class:`BatchInference` runs many episodes in
+lock-step with numpy, keeping per-episode action sequences and the firing
+statistics f_ip / tf_p that credit assignment needs (SPEC §5.2).
+
+Semantics (the places the dissertation leaves open):
+
+- **Frozen state** (no rule of the current set matches), policy ``recursion``
+  (default; dissertation 3.2: "a subtask ... a recursive call to the inference
+  process using the original starting rule set"): inference is run with R0
+  from the same state at depth 1. If an R0 rule fires it acts and is reported
+  as a reintroduction candidate (origin ``"r0"`` in the statistics; it is *not*
+  added to the current set — that is the adaptive system's choice). If R0 is
+  frozen too, covering (dissertation 4.2.2) creates a rule that matches the
+  state (:class:`CoverConfig`, :func:`make_cover_rule`), strength 0, with a
+  random action. Running R0 again from the same state would give the same
+  answer, so depths past 1 add nothing: ``max_depth = 0`` skips the subtask
+  (straight to covering), any ``max_depth >= 1`` allows the one R0 call.
+- Policy ``partial`` (SAMUEL-style): the current-set rules with the most
+  satisfied conditions (at least one) form the match set and the strategy
+  picks among them; if no rule satisfies any condition, covering. Policy
+  ``none``: nothing fires, the default action is sent (for ``explain``).
+- **Covering rules join the current set** of the run (the :class:`BatchInference`
+  or, via :meth:`Engine.add_rules`, the engine) at the end of the step that
+  made them, so a state does not cover twice; within one step, episodes are
+  covered in ascending episode index.
+- **Action sequences**: a rule with k > 1 actions performs them on k successive
+  steps of its episode; while a sequence is pending the episode makes no new
+  match. The rule's firing is counted once, on the step it is chosen.
+- **Random numbers**: per step, with the ``random`` strategy, one uniform per
+  deciding episode (ascending index) is drawn first — ``rng.random(n)`` — and
+  serves the draw at whichever level fires; then covering rules draw their
+  actions (one ``rng.integers`` per action variable, schema order).
+"""
+
+from __future__ import annotations
+
+import enum
+from bisect import bisect_left, bisect_right
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rulelang.ast import Action, Condition, Rule, Setting
+from rulelang.matcher import CompiledMatcher, Strategy, random_pick
+from rulelang.schema import Schema
+from rulelang.trace import Trace, TraceStep
+
+__all__ = [
+    "BatchInference",
+    "CoverConfig",
+    "Decision",
+    "Engine",
+    "EngineConfig",
+    "FrozenPolicy",
+    "InferenceStats",
+    "make_cover_rule",
+]
+
+
+class FrozenPolicy(enum.StrEnum):
+    """What to do when no rule of the current set matches (SPEC §3)."""
+
+    RECURSION = "recursion"
+    PARTIAL = "partial"
+    NONE = "none"
+
+
+@dataclass(frozen=True, slots=True)
+class CoverConfig:
+    """How covering builds a rule for a frozen state (SPEC §3, dissertation 4.2.2).
+
+    The rule conditions on every schema sensor not in ``exclude`` whose reading is
+    present and inside the domain's range. Its interval is the domain value equal
+    to the reading (or the two grid values enclosing an off-grid reading), widened
+    by ``window`` domain values on each side and clipped to the domain; ``window = 0``
+    is the exact reading. Readings outside the domain's range get no condition, so
+    the rule always matches the state it was made for. Callers usually exclude
+    internal sensors such as a step counter, which would make the rule fire once.
+    """
+
+    window: int = 0
+    exclude: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.window < 0:
+            raise ValueError("cover window must be >= 0")
+        object.__setattr__(self, "exclude", tuple(self.exclude))
+
+
+@dataclass(frozen=True, slots=True)
+class EngineConfig:
+    """Configuration of the inference engine; strings are accepted for the enums."""
+
+    strategy: Strategy = Strategy.STRENGTH
+    frozen_policy: FrozenPolicy = FrozenPolicy.RECURSION
+    max_depth: int = 1
+    cover: CoverConfig = field(default_factory=CoverConfig)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "strategy", Strategy(self.strategy))
+        object.__setattr__(self, "frozen_policy", FrozenPolicy(self.frozen_policy))
+        if self.max_depth < 0:
+            raise ValueError("max_depth must be >= 0")
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """The engine's answer for one state.
+
+    Attributes:
+        source: ``set`` (a rule of the current set matched), ``partial`` (partial
+            matching picked a rule of the current set), ``r0`` (the R0 subtask fired
+            a rule: a reintroduction candidate), ``cover`` (a covering rule was made
+            and fired) or ``none`` (nothing fired).
+        winner: index of the acting rule in the current set (``set``/``partial``) or
+            in R0 (``r0``); -1 for ``cover`` and ``none``.
+        rule: the acting rule (the new rule for ``cover``), or None.
+        matching: indices of the current-set rules that match, ascending.
+        action: every control variable's value on this step (defaults filled in).
+        reason: one line saying why.
+        strategy: the conflict-resolution strategy used.
+        tie: another match had the same strategy key; the winner won by order.
+        r0_matching: indices of the R0 rules that match (``r0`` only).
+        new_rule: the covering rule (``cover`` only); add it with :meth:`Engine.add_rules`.
+    """
+
+    source: str
+    winner: int
+    rule: Rule | None
+    matching: tuple[int, ...]
+    action: Mapping[str, int]
+    reason: str
+    strategy: Strategy
+    tie: bool = False
+    r0_matching: tuple[int, ...] = ()
+    new_rule: Rule | None = None
+
+
+def make_cover_rule(
+    state: Mapping[str, int], schema: Schema, cover: CoverConfig, rng: np.random.Generator
+) -> Rule:
+    """A strength-0 rule matching ``state`` with a random action (see :class:`CoverConfig`).
+
+    The action sets every control variable to a value drawn uniformly from its
+    domain, one ``rng.integers`` call per variable in schema order.
+    """
+    conditions = []
+    for var in schema.sensors:
+        if var.name in cover.exclude:
+            continue
+        v = state.get(var.name)
+        if v is None:
+            continue
+        vals = var.domain.values
+        if v < vals[0] or v > vals[-1]:
+            continue
+        lo_k = max(bisect_right(vals, v) - 1 - cover.window, 0)
+        hi_k = min(bisect_left(vals, v) + cover.window, len(vals) - 1)
+        conditions.append(Condition(var.name, vals[lo_k], vals[hi_k]))
+    settings = []
+    for act in schema.actions:
+        vals = act.domain.values
+        settings.append(Setting(act.name, vals[int(rng.integers(len(vals)))]))
+    return Rule(tuple(conditions), (Action(tuple(settings)),), 0.0)
+
+
+class Engine:
+    """A rule set ready to run: the current set, R0, their matchers and the configuration.
+
+    Args:
+        rules: the current rule set (the problem space r_g).
+        schema: sensors and control variables the rules are written against.
+        r0: the original starting rule set for the frozen-state subtask; defaults
+            to ``rules``.
+        config: the engine configuration.
+        default_action: value of each control variable a rule does not set
+            (missing names: 0, meaning "no change").
+
+    Raises:
+        ValueError: a rule names a sensor or control variable the schema lacks.
+    """
+
+    def __init__(
+        self,
+        rules: Sequence[Rule],
+        schema: Schema,
+        *,
+        r0: Sequence[Rule] | None = None,
+        config: EngineConfig | None = None,
+        default_action: Mapping[str, int] | None = None,
+    ) -> None:
+        self.schema = schema
+        self.config = config if config is not None else EngineConfig()
+        defaults = dict(default_action or {})
+        unknown = set(defaults) - set(schema.action_names)
+        if unknown:
+            raise ValueError(f"default_action names unknown control variables {sorted(unknown)}")
+        self.default_action: dict[str, int] = {
+            a: int(defaults.get(a, 0)) for a in schema.action_names
+        }
+        self._rules: tuple[Rule, ...] = tuple(rules)
+        self.r0: tuple[Rule, ...] = self._rules if r0 is None else tuple(r0)
+        for r in self._rules + self.r0:
+            self._check_actions(r)
+        self._matcher = CompiledMatcher(self._rules, schema, order=self.config.strategy)
+        same = len(self.r0) == len(self._rules) and all(
+            a is b for a, b in zip(self.r0, self._rules, strict=True)
+        )
+        self._r0_matcher = (
+            self._matcher if same else CompiledMatcher(self.r0, schema, order=self.config.strategy)
+        )
+
+    def _check_actions(self, rule: Rule) -> None:
+        names = set(self.schema.action_names)
+        for a in rule.actions:
+            for s in a.settings:
+                if s.variable not in names:
+                    raise ValueError(f"rule sets unknown control variable {s.variable!r}")
+
+    @property
+    def rules(self) -> tuple[Rule, ...]:
+        """The current rule set (grows when covering rules are added)."""
+        return self._rules
+
+    @property
+    def matcher(self) -> CompiledMatcher:
+        """Compiled matcher of the current set, bits in the strategy's priority order."""
+        return self._matcher
+
+    @property
+    def r0_matcher(self) -> CompiledMatcher:
+        return self._r0_matcher
+
+    def copy(self) -> Engine:
+        """An engine with the same current set, R0 and configuration (matchers shared)."""
+        other = Engine.__new__(Engine)
+        other.schema = self.schema
+        other.config = self.config
+        other.default_action = dict(self.default_action)
+        other._rules = self._rules
+        other.r0 = self.r0
+        other._matcher = self._matcher
+        other._r0_matcher = self._r0_matcher
+        return other
+
+    def add_rules(self, rules: Sequence[Rule]) -> None:
+        """Append rules (e.g. covering rules) to the current set and recompile its matcher."""
+        if not rules:
+            return
+        for r in rules:
+            self._check_actions(r)
+        self._rules = self._rules + tuple(rules)
+        self._matcher = CompiledMatcher(self._rules, self.schema, order=self.config.strategy)
+
+    def action_of(self, rule: Rule | None, step: int = 0) -> dict[str, int]:
+        """Every control variable's value when ``rule`` performs action ``step`` of its sequence."""
+        out = dict(self.default_action)
+        if rule is not None and step < len(rule.actions):
+            out.update(rule.actions[step].as_dict())
+        return out
+
+    # --------------------------------------------------------------- deciding
+
+    def decide(
+        self,
+        state: Mapping[str, int],
+        rng: np.random.Generator | None = None,
+        *,
+        u: float | None = None,
+    ) -> Decision:
+        """Match, resolve conflicts and handle a frozen state for one state (SPEC §3).
+
+        Args:
+            state: sensor readings by name (missing sensor: rules on it do not match).
+            rng: draws ``u`` for the random strategy and covering rules' actions.
+            u: the uniform number of the random strategy (drawn from ``rng`` if None).
+
+        Returns:
+            The decision. A covering rule is returned in ``new_rule`` and is not
+            added to the current set (:meth:`add_rules` does that).
+
+        Raises:
+            ValueError: a random draw or covering is needed and no ``rng`` was given.
+        """
+        strategy = self.config.strategy
+        if strategy is Strategy.RANDOM and u is None:
+            if rng is None:
+                raise ValueError("the random strategy needs an rng or u")
+            u = float(rng.random())
+        matching = tuple(self._matcher.matching(state))
+        if matching:
+            w = self._pick(self._matcher, state, u)
+            tie, why = self._explain_pick(self._rules, matching, w, u)
+            return Decision(
+                "set",
+                w,
+                self._rules[w],
+                matching,
+                self.action_of(self._rules[w]),
+                why,
+                strategy,
+                tie,
+            )
+        policy = self.config.frozen_policy
+        if policy is FrozenPolicy.NONE:
+            return Decision(
+                "none",
+                -1,
+                None,
+                (),
+                self.action_of(None),
+                "no rule matches (frozen state); nothing fires",
+                strategy,
+            )
+        if policy is FrozenPolicy.PARTIAL:
+            d = self._partial(state, u)
+            if d is not None:
+                return d
+            frozen_why = "no rule satisfies any condition"
+        else:
+            frozen_why = "no rule matches"
+            if self.config.max_depth >= 1 and self.r0:
+                r0_matching = tuple(self._r0_matcher.matching(state))
+                if r0_matching:
+                    w = self._pick(self._r0_matcher, state, u)
+                    tie, why = self._explain_pick(self.r0, r0_matching, w, u)
+                    return Decision(
+                        "r0",
+                        w,
+                        self.r0[w],
+                        (),
+                        self.action_of(self.r0[w]),
+                        f"frozen state: subtask with R0 fired R0 rule {w} "
+                        f"(reintroduction candidate); {why}",
+                        strategy,
+                        tie,
+                        r0_matching,
+                    )
+                frozen_why += "; R0 is frozen too"
+            else:
+                frozen_why += "; no R0 subtask (depth bound)"
+        if rng is None:
+            raise ValueError("covering a frozen state needs an rng")
+        new = make_cover_rule(state, self.schema, self.config.cover, rng)
+        return Decision(
+            "cover",
+            -1,
+            new,
+            (),
+            self.action_of(new),
+            f"frozen state ({frozen_why}): covering rule made, strength 0",
+            strategy,
+            new_rule=new,
+        )
+
+    def _pick(self, matcher: CompiledMatcher, state: Mapping[str, int], u: float | None) -> int:
+        if self.config.strategy is Strategy.RANDOM:
+            assert u is not None
+            return matcher.pick_random(state, u)
+        return matcher.winner(state)
+
+    def _key(self, rule: Rule) -> tuple[float, ...]:
+        if self.config.strategy is Strategy.SPECIFICITY:
+            return (len(rule.conditions), rule.strength)
+        return (rule.strength,)
+
+    def _explain_pick(
+        self, rules: Sequence[Rule], matching: Sequence[int], w: int, u: float | None
+    ) -> tuple[bool, str]:
+        r = rules[w]
+        n = len(matching)
+        strategy = self.config.strategy
+        if strategy is Strategy.RANDOM:
+            return False, f"drawn proportional to strength among {n} matching (u={u:.4f})"
+        key = self._key(r)
+        others = [i for i in matching if i != w and self._key(rules[i]) == key]
+        if strategy is Strategy.SPECIFICITY:
+            why = (
+                f"most specific ({len(r.conditions)} conditions, strength {r.strength:g}) "
+                f"of {n} matching"
+            )
+        else:
+            why = f"highest strength {r.strength:g} of {n} matching"
+        if others:
+            listed = ", ".join(str(i) for i in others[:5]) + (", …" if len(others) > 5 else "")
+            why += f"; tie with rule(s) {listed} broken by order"
+        return bool(others), why
+
+    def _partial(self, state: Mapping[str, int], u: float | None) -> Decision | None:
+        """SAMUEL-style partial match: the rules with the most satisfied conditions."""
+        counts = [
+            sum(
+                1
+                for c in r.conditions
+                if (v := state.get(c.sensor)) is not None and c.lo <= v <= c.hi
+            )
+            for r in self._rules
+        ]
+        best = max(counts, default=0)
+        if best < 1:
+            return None
+        cands = [i for i, k in enumerate(counts) if k == best]
+        rank = np.empty(len(self._rules), dtype=np.int64)
+        rank[self._matcher.order] = np.arange(len(self._rules))
+        cands.sort(key=lambda i: int(rank[i]))
+        if self.config.strategy is Strategy.RANDOM:
+            assert u is not None
+            w = cands[random_pick([self._rules[i].strength for i in cands], u)]
+        else:
+            w = cands[0]
+        tie, why = self._explain_pick(self._rules, cands, w, u)
+        r = self._rules[w]
+        return Decision(
+            "partial",
+            w,
+            r,
+            (),
+            self.action_of(r),
+            f"frozen state: partial match ({best} of {len(r.conditions)} conditions); {why}",
+            self.config.strategy,
+            tie,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class InferenceStats:
+    """Firing counts of a batch run (SPEC §3, §5.2: f_ip and tf_p).
+
+    Entry ``i`` is ``rules[i]`` with ``origin[i]``: ``"set"`` for the problem-space
+    rules the run started with (entries ``0 .. n_set-1``, in the engine's order),
+    then, in order of first appearance, ``"r0"`` for R0 rules fired by the frozen
+    subtask and ``"cover"`` for covering rules. ``firings[p, i]`` is f_ip (how many
+    times entry i was chosen in episode p) and ``total[p]`` is tf_p, the sum of the
+    row: every firing is some entry's.
+    """
+
+    rules: tuple[Rule, ...]
+    origin: tuple[str, ...]
+    firings: np.ndarray
+    total: np.ndarray
+
+    @property
+    def n_set(self) -> int:
+        """Number of problem-space rules (the leading entries)."""
+        return self.origin.count("set")
+
+    def indices(self, origin: str) -> tuple[int, ...]:
+        """Entries of one origin (``set``, ``r0`` or ``cover``)."""
+        return tuple(i for i, o in enumerate(self.origin) if o == origin)
+
+
+class BatchInference:
+    """Lock-step inference for ``n_episodes`` episodes (SPEC §3), vectorised with numpy.
+
+    The run owns a copy of the engine, whose current set grows with the covering
+    rules it makes. Episodes without a pending sequence and with a matching rule
+    are decided with one batched matcher call; frozen episodes are resolved one by
+    one (ascending index) through :meth:`Engine.decide`.
+
+    Args:
+        engine: the engine to run (not modified).
+        n_episodes: B, the number of episodes (rows of the state arrays).
+        rng: the run's generator (random strategy, covering).
+        trace: record a :class:`TraceStep` per step (single-episode runs only).
+    """
+
+    def __init__(
+        self,
+        engine: Engine,
+        n_episodes: int,
+        rng: np.random.Generator,
+        *,
+        trace: bool = False,
+    ) -> None:
+        if trace and n_episodes != 1:
+            raise ValueError("tracing is for single-episode runs (n_episodes == 1)")
+        self._engine = engine.copy()
+        self._rng = rng
+        self.n_episodes = n_episodes
+        self._names = engine.schema.sensor_names
+        self._action_names = engine.schema.action_names
+        self._default = np.array(
+            [engine.default_action[a] for a in self._action_names], dtype=np.int64
+        )
+        self._entries: list[Rule] = []
+        self._origin: list[str] = []
+        self._steps: list[np.ndarray] = []  # per entry: (k, A) action rows
+        self._r0_entry: dict[int, int] = {}
+        for r in engine.rules:
+            self._new_entry(r, "set")
+        self._cur_entry = np.arange(len(engine.rules), dtype=np.int64)
+        self._rebuild_tables()
+        self._firings = np.zeros((n_episodes, max(len(self._entries), 8)), dtype=np.int64)
+        self._total = np.zeros(n_episodes, dtype=np.int64)
+        self._pending = np.full(n_episodes, -1, dtype=np.int64)
+        self._pos = np.zeros(n_episodes, dtype=np.int64)
+        self._trace: Trace | None = [] if trace else None
+        self._t = 0
+
+    # ----------------------------------------------------------- entries
+
+    def _new_entry(self, rule: Rule, origin: str) -> int:
+        rows = [
+            [self._engine.action_of(rule, k)[a] for a in self._action_names]
+            for k in range(max(len(rule.actions), 1))
+        ]
+        self._entries.append(rule)
+        self._origin.append(origin)
+        self._steps.append(np.array(rows, dtype=np.int64).reshape(len(rows), -1))
+        return len(self._entries) - 1
+
+    def _rebuild_tables(self) -> None:
+        lens = np.array([s.shape[0] for s in self._steps], dtype=np.int64)
+        self._len = lens
+        self._offset = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+        if self._steps:
+            self._flat = np.concatenate(self._steps)
+        else:
+            self._flat = np.zeros((0, len(self._action_names)), dtype=np.int64)
+
+    def _entry_of(self, d: Decision, covers: list[tuple[Rule, int]]) -> int:
+        if d.source in ("set", "partial"):
+            return int(self._cur_entry[d.winner])
+        if d.source == "r0":
+            e = self._r0_entry.get(d.winner)
+            if e is None:
+                e = self._r0_entry[d.winner] = self._new_entry(self._engine.r0[d.winner], "r0")
+            return e
+        if d.source == "cover":
+            assert d.new_rule is not None
+            e = self._new_entry(d.new_rule, "cover")
+            covers.append((d.new_rule, e))
+            return e
+        return -1
+
+    # -------------------------------------------------------------- stepping
+
+    @property
+    def engine(self) -> Engine:
+        """The run's engine (its current set includes the covering rules made so far)."""
+        return self._engine
+
+    @property
+    def pending(self) -> np.ndarray:
+        """(B,) bool: the episode is in the middle of an action sequence."""
+        return self._pending >= 0
+
+    def step(self, states: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        """One match → resolve → act cycle for every active episode.
+
+        Args:
+            states: (B, S) int64 readings, columns in ``schema.sensor_names`` order.
+            active: (B,) bool; inactive episodes get the default action and no firing.
+
+        Returns:
+            (B, A) int64 actions, columns in ``schema.action_names`` order.
+        """
+        x = np.asarray(states, dtype=np.int64)
+        b = self.n_episodes
+        if x.shape != (b, len(self._names)):
+            raise ValueError(f"states must have shape ({b}, {len(self._names)}), got {x.shape}")
+        act = np.ones(b, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        out = np.tile(self._default, (b, 1))
+        seq_info: tuple[int, int] | None = None
+        seq_entry = -1
+
+        pend = act & (self._pending >= 0)
+        if pend.any():
+            eps = np.flatnonzero(pend)
+            e = self._pending[eps]
+            out[eps] = self._flat[self._offset[e] + self._pos[eps]]
+            if self._trace is not None:
+                seq_entry = int(e[0])
+                seq_info = (int(self._pos[0]) + 1, int(self._len[seq_entry]))
+            self._pos[eps] += 1
+            done = self._pos[eps] >= self._len[e]
+            self._pending[eps[done]] = -1
+
+        dec = np.flatnonzero(act & ~pend)
+        decision: Decision | None = None
+        ent_trace = -1
+        if dec.size:
+            eng = self._engine
+            rnd = eng.config.strategy is Strategy.RANDOM
+            u = self._rng.random(dec.size) if rnd else None
+            sub = x[dec]
+            covers: list[tuple[Rule, int]] = []
+            if self._trace is not None:
+                decision = eng.decide(self._state(sub[0]), self._rng, u=_at(u, 0))
+                ent = np.array([self._entry_of(decision, covers)], dtype=np.int64)
+                ent_trace = int(ent[0])
+            else:
+                if rnd:
+                    assert u is not None
+                    win = eng.matcher.pick_random_batch(eng.matcher.match_mask_batch(sub), u)
+                else:
+                    win = eng.matcher.match_batch(sub)
+                ent = np.full(dec.size, -1, dtype=np.int64)
+                hit = win >= 0
+                ent[hit] = self._cur_entry[win[hit]]
+                for k in np.flatnonzero(~hit).tolist():
+                    d = eng.decide(self._state(sub[k]), self._rng, u=_at(u, k))
+                    ent[k] = self._entry_of(d, covers)
+            if len(self._len) != len(self._entries):
+                self._rebuild_tables()
+            if len(self._entries) > self._firings.shape[1]:
+                grow = max(len(self._entries), 2 * self._firings.shape[1])
+                self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
+            if covers:
+                eng.add_rules([r for r, _ in covers])
+                self._cur_entry = np.concatenate(
+                    [self._cur_entry, np.asarray([e for _, e in covers], dtype=np.int64)]
+                )
+            fired = ent >= 0
+            eps = dec[fired]
+            e = ent[fired]
+            self._firings[eps, e] += 1
+            self._total[eps] += 1
+            out[eps] = self._flat[self._offset[e]]
+            long = self._len[e] > 1
+            self._pending[eps[long]] = e[long]
+            self._pos[eps[long]] = 1
+            if self._trace is not None and fired.any() and self._len[e[0]] > 1:
+                seq_info = (1, int(self._len[e[0]]))
+
+        if self._trace is not None and act[0]:
+            self._record(x[0], out[0], decision, ent_trace if decision else seq_entry, seq_info)
+        self._t += 1
+        return out
+
+    def _state(self, row: np.ndarray) -> dict[str, int]:
+        return dict(zip(self._names, row.tolist(), strict=True))
+
+    def _record(
+        self,
+        row: np.ndarray,
+        action: np.ndarray,
+        d: Decision | None,
+        entry: int,
+        seq: tuple[int, int] | None,
+    ) -> None:
+        assert self._trace is not None
+        state = tuple(zip(self._names, row.tolist(), strict=True))
+        acts = tuple(zip(self._action_names, action.tolist(), strict=True))
+        strategy = self._engine.config.strategy.value
+        if d is None:  # a later step of a pending sequence
+            k, n = seq if seq is not None else (0, 0)
+            self._trace.append(
+                TraceStep(
+                    self._t,
+                    state,
+                    (),
+                    entry,
+                    "sequence",
+                    strategy,
+                    self._entries[entry].strength,
+                    False,
+                    f"action {k} of {n} of the rule's sequence; no matching",
+                    acts,
+                    seq,
+                )
+            )
+            return
+        matching = tuple(int(self._cur_entry[i]) for i in d.matching)
+        strength = d.rule.strength if d.rule is not None else None
+        self._trace.append(
+            TraceStep(
+                self._t,
+                state,
+                matching,
+                entry,
+                d.source,
+                strategy,
+                strength,
+                d.tie,
+                d.reason,
+                acts,
+                seq,
+            )
+        )
+
+    # ------------------------------------------------------------ results
+
+    @property
+    def stats(self) -> InferenceStats:
+        """A snapshot of the firing statistics so far."""
+        n = len(self._entries)
+        return InferenceStats(
+            tuple(self._entries),
+            tuple(self._origin),
+            self._firings[:, :n].copy(),
+            self._total.copy(),
+        )
+
+    @property
+    def new_rules(self) -> tuple[Rule, ...]:
+        """Covering rules made so far, in order."""
+        return tuple(r for r, o in zip(self._entries, self._origin, strict=True) if o == "cover")
+
+    @property
+    def reintroduced(self) -> tuple[Rule, ...]:
+        """R0 rules the frozen-state subtask fired (reintroduction candidates), in order."""
+        return tuple(r for r, o in zip(self._entries, self._origin, strict=True) if o == "r0")
+
+    @property
+    def trace(self) -> Trace:
+        """The per-step records (``trace=True`` runs)."""
+        if self._trace is None:
+            raise ValueError("this run was not traced (BatchInference(..., trace=True))")
+        return self._trace
+
+
+def _at(u: np.ndarray | None, k: int) -> float | None:
+    return None if u is None else float(u[k])

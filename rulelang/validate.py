@@ -1,0 +1,466 @@
+"""Checks of a parsed rule set: structure, and names and values against a schema (SPEC §1, D1, D2).
+
+Two kinds of check, both reporting *every* error with its position:
+
+* structural checks need no schema: a rule with no action, the same sensor twice
+  in one rule, the same variable twice in one action, an empty interval
+  ``[hi lo]``, an action value written as an interval, a non-finite strength,
+  a header line given twice, bad ``sensor``/``action`` declarations;
+* schema checks: unknown sensor or action (with a "did you mean" hint), values
+  off the domain's grid or out of its range (D1: reported, never clamped).
+  Aliases are resolved to canonical names (D2: ``change_in_direction`` →
+  ``change_in_angle``).
+
+Positions come from a :class:`SourceMap` the parser builds alongside the AST;
+a rule set built in code has none, and its errors name the rule by number.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+from rulelang.ast import Action, ActionDecl, Condition, Rule, RuleSet, SensorDecl, Setting
+from rulelang.errors import ErrorList, RuleSemanticError, SourceError
+from rulelang.schema import Domain, Schema, Variable
+
+__all__ = [
+    "SourceMap",
+    "describe_domain",
+    "find_errors",
+    "raise_errors",
+    "schema_for",
+    "validate",
+]
+
+
+class Located(Protocol):
+    """Anything with a 1-based line and column (a Lark token, a :class:`Pos`)."""
+
+    @property
+    def line(self) -> int | None: ...
+
+    @property
+    def column(self) -> int | None: ...
+
+
+class Pos(NamedTuple):
+    """A 1-based position."""
+
+    line: int
+    column: int
+
+
+class ConditionPos(NamedTuple):
+    """Where a condition's sensor name and its interval bounds are written."""
+
+    name: Located
+    lo: Located
+    hi: Located
+
+
+class SettingPos(NamedTuple):
+    """Where a setting's variable name and value are written."""
+
+    name: Located
+    value: Located
+
+
+class ActionPos(NamedTuple):
+    """Where an action opens, and its settings' positions in AST order."""
+
+    start: Located
+    settings: tuple[SettingPlace, ...]
+
+
+class ConditionPlace(Protocol):
+    """Where a condition's parts are (a :class:`ConditionPos`, or the parser's lazy form)."""
+
+    @property
+    def name(self) -> Located: ...
+
+    @property
+    def lo(self) -> Located: ...
+
+    @property
+    def hi(self) -> Located: ...
+
+
+class SettingPlace(Protocol):
+    """Where a setting's parts are (a :class:`SettingPos`, or the parser's lazy form)."""
+
+    @property
+    def name(self) -> Located: ...
+
+    @property
+    def value(self) -> Located: ...
+
+
+class RulePos(NamedTuple):
+    """Positions inside one rule; conditions and settings in AST (canonical) order."""
+
+    start: Located
+    then: Located
+    conditions: tuple[ConditionPlace, ...]
+    actions: tuple[ActionPos, ...]
+    strength: Located | None
+
+
+@dataclass(frozen=True, slots=True)
+class SourceMap:
+    """Where each part of a parsed rule set was written, for error messages.
+
+    ``problems`` are structural errors the parser noticed while building the
+    AST (things the AST cannot hold, such as an action value ``[5 10]``).
+    """
+
+    file: str
+    lines: tuple[str, ...]
+    rules: tuple[RulePos, ...]
+    sensors: tuple[Located, ...] = ()
+    actions: tuple[Located, ...] = ()
+    problems: tuple[tuple[Located, str], ...] = ()
+
+    def line_text(self, line: int) -> str | None:
+        if 1 <= line <= len(self.lines):
+            return self.lines[line - 1]
+        return None
+
+
+def describe_domain(domain: Domain) -> str:
+    """The domain for a message: all values when few (``-5, 0, 5``), else its range."""
+    values = domain.values
+    if len(values) <= 12:
+        return ", ".join(str(v) for v in values)
+    return domain.describe()
+
+
+def _nearest(domain: Domain, value: int) -> str:
+    values = domain.values
+    best = min(values, key=lambda v: (abs(v - value), v))
+    twins = [v for v in values if abs(v - value) == abs(best - value)]
+    return " or ".join(str(v) for v in twins)
+
+
+class _Reporter:
+    """Collects errors for one rule set, locating them through the source map."""
+
+    def __init__(self, source: SourceMap | None) -> None:
+        self.source = source
+        self.errors: list[SourceError] = []
+
+    def add(
+        self,
+        where: Located | None,
+        message: str,
+        *,
+        rule_index: int | None = None,
+        hint: str | None = None,
+    ) -> None:
+        src = self.source
+        if where is not None and src is not None:
+            line, column = where.line or 0, where.column or 0
+            self.errors.append(
+                RuleSemanticError(
+                    message,
+                    file=src.file,
+                    line=line,
+                    column=column,
+                    source_line=src.line_text(line),
+                    hint=hint,
+                )
+            )
+            return
+        prefix = f"rule {rule_index + 1}: " if rule_index is not None else ""
+        self.errors.append(
+            RuleSemanticError(prefix + message, file="<rules>", line=0, column=0, hint=hint)
+        )
+
+
+def _rule_located(rule: Rule, src_rule: RulePos | None) -> Located | None:
+    if src_rule is not None:
+        return src_rule.start
+    if rule.span is not None:
+        return Pos(rule.span.line, rule.span.column)
+    return None
+
+
+def _check_declarations(rule_set: RuleSet, rep: _Reporter) -> bool:
+    """Report bad ``sensor``/``action`` declarations; True when they are usable."""
+    ok = True
+    src = rep.source
+    seen: set[str] = set()
+    for i, d in enumerate(rule_set.sensors):
+        at = src.sensors[i] if src is not None and i < len(src.sensors) else None
+        if d.name in seen:
+            rep.add(at, f"{d.name} is declared twice")
+            ok = False
+        seen.add(d.name)
+        if d.lo > d.hi:
+            rep.add(at, f"sensor {d.name}: empty range {d.lo}..{d.hi} (low end above high end)")
+            ok = False
+        if d.step <= 0:
+            rep.add(at, f"sensor {d.name}: step must be positive, not {d.step}")
+            ok = False
+    for i, a in enumerate(rule_set.actions):
+        at = src.actions[i] if src is not None and i < len(src.actions) else None
+        if a.name in seen:
+            rep.add(at, f"{a.name} is declared twice")
+            ok = False
+        seen.add(a.name)
+        if not a.values:
+            rep.add(at, f"action {a.name}: no values given")
+            ok = False
+        elif len(set(a.values)) != len(a.values):
+            rep.add(at, f"action {a.name}: a value is listed twice")
+            ok = False
+    return ok
+
+
+class _Names:
+    """Name lookup tables for one schema (faster than Schema's linear scans)."""
+
+    def __init__(self, schema: Schema) -> None:
+        self.schema = schema
+        self.sensors: dict[str, Variable] = {v.name: v for v in schema.sensors}
+        self.actions: dict[str, Variable] = {v.name: v for v in schema.actions}
+        self.aliases = dict(schema.aliases)
+
+
+def _check_value(
+    rep: _Reporter,
+    where: Located | None,
+    var: Variable,
+    value: int,
+    rule_index: int,
+) -> None:
+    dom = var.domain
+    if value in dom:
+        return
+    what = "out of range" if value < dom.min or value > dom.max else "not on the grid"
+    rep.add(
+        where,
+        f"{value} is {what} for {var.name} (allowed: {describe_domain(dom)})",
+        rule_index=rule_index,
+        hint=f"nearest allowed value: {_nearest(dom, value)}",
+    )
+
+
+def _check_rule(
+    index: int,
+    rule: Rule,
+    src_rule: RulePos | None,
+    names: _Names | None,
+    rep: _Reporter,
+) -> Rule:
+    """Check one rule; returns it with aliases resolved."""
+    changed = False
+    # Conditions.
+    conditions: list[Condition] = []
+    seen: dict[str, Condition] = {}
+    for k, cond in enumerate(rule.conditions):
+        cpos = src_rule.conditions[k] if src_rule is not None else None
+        name = cond.sensor
+        var: Variable | None = None
+        if names is not None:
+            canon = names.aliases.get(name, name)
+            var = names.sensors.get(canon)
+            if var is None:
+                hint = names.schema.suggest(name)
+                rep.add(
+                    cpos.name if cpos else None,
+                    f"unknown sensor {name}",
+                    rule_index=index,
+                    hint=f"did you mean {hint}?" if hint else None,
+                )
+            elif canon != name:
+                name = canon
+                cond = Condition(canon, cond.lo, cond.hi, cond.span)
+                changed = True
+        if name in seen:
+            rep.add(
+                cpos.name if cpos else None,
+                f"sensor {name} appears twice in this rule",
+                rule_index=index,
+            )
+        seen[name] = cond
+        if cond.lo > cond.hi:
+            rep.add(
+                cpos.lo if cpos else None,
+                f"empty interval [{cond.lo} {cond.hi}] for {name}: "
+                "the low end exceeds the high end",
+                rule_index=index,
+            )
+        if var is not None:
+            _check_value(rep, cpos.lo if cpos else None, var, cond.lo, index)
+            if cond.hi != cond.lo:
+                _check_value(rep, cpos.hi if cpos else None, var, cond.hi, index)
+        conditions.append(cond)
+
+    # Actions.
+    actions: list[Action] = []
+    for j, act in enumerate(rule.actions):
+        apos = src_rule.actions[j] if src_rule is not None else None
+        if not act.settings:
+            what = (
+                "sets no variable" if len(rule.actions) == 1 else f"step {j + 1} sets no variable"
+            )
+            rep.add(
+                apos.start if apos else _rule_located(rule, src_rule),
+                f"rule has no action: its action {what}",
+                rule_index=index,
+            )
+        settings: list[Setting] = []
+        used: set[str] = set()
+        act_changed = False
+        for k, st in enumerate(act.settings):
+            spos = apos.settings[k] if apos is not None else None
+            vname = st.variable
+            avar: Variable | None = None
+            if names is not None:
+                canon = names.aliases.get(vname, vname)
+                avar = names.actions.get(canon)
+                if avar is None:
+                    hint = names.schema.suggest(vname, actions=True)
+                    rep.add(
+                        spos.name if spos else None,
+                        f"unknown action variable {vname}",
+                        rule_index=index,
+                        hint=f"did you mean {hint}?" if hint else None,
+                    )
+                elif canon != vname:
+                    vname = canon
+                    st = Setting(canon, st.value, st.span)
+                    act_changed = True
+            if vname in used:
+                rep.add(
+                    spos.name if spos else None,
+                    f"variable {vname} is set twice in one action",
+                    rule_index=index,
+                )
+            used.add(vname)
+            if avar is not None:
+                _check_value(rep, spos.value if spos else None, avar, st.value, index)
+            settings.append(st)
+        if act_changed:
+            act = Action(tuple(settings), act.span)
+            changed = True
+        actions.append(act)
+    if not rule.actions:
+        rep.add(_rule_located(rule, src_rule), "rule has no action", rule_index=index)
+
+    if not math.isfinite(rule.strength):
+        where = src_rule.strength if src_rule is not None else None
+        rep.add(where, f"strength must be a finite number, not {rule.strength}", rule_index=index)
+
+    if not changed:
+        return rule
+    return Rule(tuple(conditions), tuple(actions), rule.strength, rule.span)
+
+
+def _check_all(
+    rule_set: RuleSet, schema: Schema | None, source: SourceMap | None
+) -> tuple[RuleSet, list[SourceError]]:
+    rep = _Reporter(source)
+    if source is not None:
+        for where, message in source.problems:
+            rep.add(where, message)
+    decls_ok = _check_declarations(rule_set, rep)
+    names: _Names | None = None
+    if schema is not None and decls_ok:
+        try:
+            names = _Names(schema_for(rule_set, schema))
+        except RuleSemanticError as e:
+            rep.add(_decl_position(rule_set, source, e), e.message, hint=e.hint)
+    rules: list[Rule] = []
+    changed = False
+    src_rules = source.rules if source is not None else None
+    for i, rule in enumerate(rule_set.rules):
+        src_rule = src_rules[i] if src_rules is not None else None
+        new = _check_rule(i, rule, src_rule, names, rep)
+        changed = changed or new is not rule
+        rules.append(new)
+    errors = sorted(rep.errors, key=lambda e: (e.line, e.column))
+    out = rule_set.with_rules(rules) if changed else rule_set
+    return out, errors
+
+
+def schema_for(rule_set: RuleSet, schema: Schema) -> Schema:
+    """``schema.for_rule_set(rule_set)``, with a name clash reported as an error.
+
+    A file that declares only sensors keeps the schema's actions (and the other
+    way round); a declared name that is also one of those is an error.
+
+    Raises:
+        RuleSemanticError: naming the clashing declaration.
+    """
+    kept: set[str] = set()
+    kind = ""
+    if rule_set.sensors and not rule_set.actions:
+        kept, kind = set(schema.action_names), "an action"
+    elif rule_set.actions and not rule_set.sensors:
+        kept, kind = set(schema.sensor_names), "a sensor"
+    decls: list[SensorDecl | ActionDecl] = [*rule_set.sensors, *rule_set.actions]
+    for d in decls:
+        if d.name in kept:
+            span = d.span
+            raise RuleSemanticError(
+                f"{d.name} is already {kind} of the schema, which this file does not redeclare",
+                file=span.file if span else "<rules>",
+                line=span.line if span else 0,
+                column=span.column if span else 0,
+                hint="declare both the sensors and the actions, or rename it",
+            )
+    try:
+        return schema.for_rule_set(rule_set)
+    except ValueError as e:  # pragma: no cover - declarations are checked before
+        raise RuleSemanticError(f"bad declarations: {e}", file="<rules>", line=0, column=0) from e
+
+
+def _decl_position(
+    rule_set: RuleSet, source: SourceMap | None, err: RuleSemanticError
+) -> Located | None:
+    if source is None:
+        return None
+    for i, d in enumerate(rule_set.sensors):
+        if d.span is not None and d.span.line == err.line and i < len(source.sensors):
+            return source.sensors[i]
+    for i, a in enumerate(rule_set.actions):
+        if a.span is not None and a.span.line == err.line and i < len(source.actions):
+            return source.actions[i]
+    return None
+
+
+def find_errors(
+    rule_set: RuleSet, schema: Schema | None = None, *, source: SourceMap | None = None
+) -> list[SourceError]:
+    """Every structural error of ``rule_set`` and, given a schema, every schema error.
+
+    The schema used is ``schema.for_rule_set(rule_set)``: the file's own
+    declarations when it has any. Errors are sorted by position.
+    """
+    return _check_all(rule_set, schema, source)[1]
+
+
+def raise_errors(errors: Sequence[SourceError]) -> None:
+    """Raise the one error, or an :class:`ErrorList` of several; do nothing for none."""
+    if len(errors) == 1:
+        raise errors[0]
+    if errors:
+        raise ErrorList(errors)
+
+
+def validate(
+    rule_set: RuleSet, schema: Schema | None = None, *, source: SourceMap | None = None
+) -> RuleSet:
+    """Check ``rule_set`` and return it with aliases resolved to canonical names (SPEC D2).
+
+    Raises:
+        RuleSemanticError: for a single error.
+        ErrorList: listing every error, when there are several.
+    """
+    out, errors = _check_all(rule_set, schema, source)
+    raise_errors(errors)
+    return out
