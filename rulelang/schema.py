@@ -1,4 +1,4 @@
-"""Schemas: the discrete domains of sensors and control variables a rule set is written against (SPEC §2).
+"""Schemas: the discrete domains of the sensors and control variables of rules (SPEC §2).
 
 A schema knows nothing of robots: the robot's schema is built by
 ``zeigler.robot_schema`` from the simulator's parameters. A rule file may also

@@ -44,7 +44,9 @@ def robot_schema(params: RobotSchemaParams | None = None) -> Schema:
             Variable("steps", Domain(0, p.max_step, 1)),
         ]
     actions = (
-        Variable("change_in_speed", Domain(-p.change_in_speed, p.change_in_speed, p.change_in_speed)),
+        Variable(
+            "change_in_speed", Domain(-p.change_in_speed, p.change_in_speed, p.change_in_speed)
+        ),
         Variable(
             "change_in_angle",
             Domain(-p.max_angle_change, p.max_angle_change, p.max_angle_change),

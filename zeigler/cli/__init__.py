@@ -1,4 +1,7 @@
-"""The ``zeigler`` command line: a thin layer that parses arguments, calls the library, maps errors to exit codes (STYLE §10)."""
+"""The ``zeigler`` command line: parses arguments, calls the library, maps errors to exit codes.
+
+A thin layer (STYLE §10): every subcommand lives in a module of this package.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ from rulelang.errors import ZeiglerError
 
 __all__ = ["main"]
 
-#: subcommand name -> module in this package exposing ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
+#: subcommand -> module exposing ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
 COMMANDS = {
     "check": "zeigler.cli.check",
     "fmt": "zeigler.cli.fmt",
@@ -28,7 +31,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="zeigler", description="Evolvable rule systems: check, run and evolve rule files.")
+    parser = _Parser(
+        prog="zeigler", description="Evolvable rule systems: check, run and evolve rule files."
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name, modname in COMMANDS.items():

@@ -1,17 +1,372 @@
-"""`zeigler evolve` (placeholder until its issue lands)."""
+"""`zeigler evolve`: evolve species from seed rule files, with their collaboration (SPEC §5, §6).
+
+The run directory gets, after every generation: ``<species>.rule`` (each
+species' best-so-far set), ``collaboration.rule`` (two or more species),
+``checkpoint.json`` (atomic), ``history.jsonl``; ``curves.png`` every few
+generations and at the end; the run's configuration once, at the start.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import signal
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from pathlib import Path
+from types import FrameType
+from typing import Any
 
 from rulelang.errors import ZeiglerError
 
-HELP = "evolve (not yet available)"
+HELP = "evolve species from seed rule files (one Zeigler each) and their merged collaboration"
+
+#: Generations of the default, short experiment (a few minutes on 2 cores); the
+#: dissertation's NO_OF_GENERATION is 800 (``--generations 800``).
+DEFAULT_GENERATIONS = 200
+DEFAULT_SEED = 1
+#: Format tag of the evolve command's configuration and checkpoint.
+CONFIG_VERSION = "zeigler-evolve/1"
+CHECKPOINT_VERSION = "zeigler-evolve-checkpoint/1"
+CURVES_EVERY = 10
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {value}")
+    return value
+
+
+def _non_negative(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
+    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("args", nargs="*")
+    parser.add_argument("files", nargs="*", metavar="FILE", help="seed rule files, one per species")
+    parser.add_argument(
+        "--generations",
+        type=_positive,
+        help=f"generations to run in all (default {DEFAULT_GENERATIONS}; the dissertation ran 800)",
+    )
+    parser.add_argument(
+        "--population", type=_positive, help="first master set size (default 1024, MAX_POPULATION)"
+    )
+    parser.add_argument(
+        "--problems", type=_positive, help="training problems per generation (default 30)"
+    )
+    parser.add_argument(
+        "--retest", type=_non_negative, help="re-test problems of a new best-so-far (default 100)"
+    )
+    parser.add_argument(
+        "--seed", type=_non_negative, help=f"the run's seed (default {DEFAULT_SEED})"
+    )
+    parser.add_argument(
+        "--workers", type=_positive, default=1, help="local worker processes (default 1)"
+    )
+    parser.add_argument(
+        "--scheduler", metavar="ADDR|local", help="a dask scheduler address, or 'local'"
+    )
+    parser.add_argument(
+        "--model", choices=["original", "modified"], help="Zeigler model (default modified)"
+    )
+    parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<UTC time>)")
+    parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR")
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress display, only the final summary"
+    )
+
+
+# -- configuration ---------------------------------------------------------------------------
+
+
+def _zeigler_config(args: argparse.Namespace) -> Any:
+    from zeigler.config import ZeiglerConfig
+
+    base = ZeiglerConfig()
+    changes: dict[str, Any] = {}
+    if args.population is not None:
+        changes["max_population"] = args.population
+        if args.population < base.problem_space_size:
+            changes["problem_space_size"] = args.population
+    if args.problems is not None:
+        changes["problems"] = args.problems
+    if args.retest is not None:
+        changes["retest_problems"] = args.retest
+    if args.model is not None:
+        changes["model"] = args.model
+    return base.replace(**changes)
+
+
+def _sim_to_json(sim: Any) -> dict[str, Any]:
+    return {
+        f.name: list(v) if isinstance(v := getattr(sim, f.name), tuple) else v
+        for f in dataclasses.fields(sim)
+    }
+
+
+def _sim_from_json(d: Any) -> Any:
+    from robotsim.config import SimConfig, SimConfigError
+
+    if not isinstance(d, dict):
+        raise ZeiglerError("the run's simulator configuration is not an object")
+    known = {f.name for f in dataclasses.fields(SimConfig)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ZeiglerError(
+            "the run's simulator configuration has unknown keys: " + ", ".join(unknown)
+        )
+    try:
+        fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return SimConfig(**fields)
+    except (SimConfigError, TypeError) as e:
+        raise ZeiglerError(f"the run's simulator configuration is invalid: {e}") from None
+
+
+def _run_config(
+    species: Any, zcfg: Any, coevo: Any, seed: int, generations: int, sim: Any
+) -> dict[str, Any]:
+    return {
+        "version": CONFIG_VERSION,
+        "species": [
+            {"name": s.name, "task": s.task, "file": s.source, "text": s.text} for s in species
+        ],
+        "seed": seed,
+        "generations": generations,
+        "zeigler": zcfg.to_json(),
+        "coevolution": coevo.to_json(),
+        "sim": _sim_to_json(sim),
+    }
+
+
+@dataclasses.dataclass(slots=True)
+class _Run:
+    rd: Any
+    species: tuple[Any, ...]
+    zcfg: Any
+    coevo: Any
+    seed: int
+    generations: int
+    sim: Any
+    resumed: bool
+
+
+def _new_run(args: argparse.Namespace) -> _Run:
+    from robotsim.config import SimConfig
+    from zeigler.coevolve import CoevolutionConfig
+    from zeigler.robot_schema import robot_schema
+    from zeigler.rundir import RunDirectory
+    from zeigler.species import load_species
+
+    if not args.files:
+        raise ZeiglerError("zeigler evolve: give one seed rule file per species (or --resume DIR)")
+    species = load_species(args.files, robot_schema())
+    zcfg = _zeigler_config(args)
+    coevo = CoevolutionConfig()
+    seed = DEFAULT_SEED if args.seed is None else args.seed
+    generations = DEFAULT_GENERATIONS if args.generations is None else args.generations
+    sim = SimConfig()
+    out = Path(args.out) if args.out else Path("runs") / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ZeiglerError(
+            f"{out}: already exists and is not empty; choose another --out, "
+            f"or continue a run with --resume {out}"
+        )
+    return _Run(RunDirectory(out), species, zcfg, coevo, seed, generations, sim, False)
+
+
+def _resumed_run(args: argparse.Namespace) -> _Run:
+    from zeigler.coevolve import CoevolutionConfig
+    from zeigler.config import ZeiglerConfig
+    from zeigler.robot_schema import robot_schema
+    from zeigler.rundir import RunDirectory
+    from zeigler.species import load_species, parse_species
+
+    if args.out is not None:
+        raise ZeiglerError("--out and --resume cannot be used together")
+    rd = RunDirectory.open(args.resume)
+    cfg = rd.config
+    where = str(rd.run_file)
+    if cfg.get("version") != CONFIG_VERSION:
+        raise ZeiglerError(
+            f"{where}: run made by another version ({cfg.get('version')!r}, "
+            f"expected {CONFIG_VERSION!r})"
+        )
+    schema = robot_schema()
+    try:
+        stored = tuple(parse_species(s["text"], s["file"], schema) for s in cfg["species"])
+        zcfg = ZeiglerConfig.from_json(cfg["zeigler"])
+        coevo = CoevolutionConfig.from_json(cfg["coevolution"])
+        seed = int(cfg["seed"])
+        generations = int(cfg["generations"])
+        sim = _sim_from_json(cfg["sim"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise ZeiglerError(f"{where}: incomplete run configuration ({e!r})") from None
+    except ZeiglerError as e:
+        raise ZeiglerError(f"{where}: {e.format()}") from None
+    if args.files:
+        given = load_species(args.files, schema)
+        if [(s.name, s.task, s.seed) for s in given] != [(s.name, s.task, s.seed) for s in stored]:
+            raise ZeiglerError(
+                f"the seed files given do not agree with the run in {rd.path} (its species: "
+                + ", ".join(f"{s.name} from {s.source}" for s in stored)
+                + "); give the same files, or none"
+            )
+    wanted = _zeigler_config(args).to_json()
+    defaults = ZeiglerConfig().to_json()
+    mine = zcfg.to_json()
+    for opt, key in (
+        ("population", "max_population"),
+        ("problems", "problems"),
+        ("retest", "retest_problems"),
+        ("model", "model"),
+    ):
+        if getattr(args, opt) is not None and wanted[key] != mine[key]:
+            raise ZeiglerError(
+                f"--{opt} {getattr(args, opt)} does not agree with the run in {rd.path} "
+                f"({key} = {mine.get(key, defaults[key])})"
+            )
+    if args.seed is not None and args.seed != seed:
+        raise ZeiglerError(
+            f"--seed {args.seed} does not agree with the run in {rd.path} (seed {seed})"
+        )
+    if args.generations is not None:
+        generations = args.generations
+    return _Run(rd, stored, zcfg, coevo, seed, generations, sim, True)
+
+
+# -- the loop --------------------------------------------------------------------------------
+
+
+class _Stop:
+    """SIGINT handler: the first Ctrl-C asks to stop after this generation, the second aborts."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.on_request: Any = None
+
+    def handler(self, signum: int, frame: FrameType | None) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        if self.on_request is not None:
+            self.on_request()
+
+
+@contextmanager
+def _sigint(stop: _Stop) -> Iterator[None]:
+    try:
+        old = signal.signal(signal.SIGINT, stop.handler)
+    except ValueError:  # not the main thread: no handler, Ctrl-C behaves as usual
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise ZeiglerError("zeigler evolve is not available yet")
+    from zeigler.coevolve import (
+        Coevolution,
+        RobotStateCollector,
+        history_lines,
+        rule_file_text,
+    )
+    from zeigler.curves import plot_curves
+    from zeigler.display import make_display
+    from zeigler.parallel import make_executor
+    from zeigler.robot_task import RobotTask
+    from zeigler.rundir import RunDirectory
+    from zeigler.species import COLLABORATION
+
+    r = _resumed_run(args) if args.resume else _new_run(args)
+    rd = r.rd
+    lines: list[dict[str, Any]] = []
+    state: dict[str, Any] | None = None
+    if r.resumed and rd.has_checkpoint():
+        ck = rd.load_checkpoint()
+        if ck.get("version") != CHECKPOINT_VERSION or "coevolution" not in ck:
+            raise ZeiglerError(
+                f"{rd.checkpoint_file}: not a checkpoint of this version "
+                f"(expected {CHECKPOINT_VERSION!r})"
+            )
+        state = ck["coevolution"]
+        lines = list(ck.get("history_lines", []))
+    task_names = {s.task for s in r.species} | ({"combined"} if len(r.species) > 1 else set())
+    stop = _Stop()
+    with make_executor(args.workers, args.scheduler) as pool:
+        if not r.resumed:  # created only once the workers are there
+            rd = RunDirectory.create(
+                rd.path, _run_config(r.species, r.zcfg, r.coevo, r.seed, r.generations, r.sim)
+            )
+        executor = None if pool.kind == "serial" else pool
+        tasks = {t: RobotTask(t, r.sim, executor=executor) for t in sorted(task_names)}
+        collector = RobotStateCollector(r.sim) if len(r.species) > 1 else None
+        if state is None:
+            co = Coevolution(r.species, tasks, r.zcfg, r.coevo, r.seed, collector)
+        else:
+            co = Coevolution.from_state_dict(
+                state, r.species, tasks, r.zcfg, r.coevo, r.seed, collector
+            )
+        display = make_display(quiet=args.quiet)
+        stop.on_request = lambda: display.message(
+            "Ctrl-C: stopping after this generation (press again to abort at once)"
+        )
+        names = [s.name for s in r.species]
+        with _sigint(stop):
+            display.start(co.generation, r.generations)
+            try:
+                while co.generation < r.generations and not stop.requested:
+                    report = co.step()
+                    lines.extend(history_lines(report))
+                    for name in names:
+                        rd.write_rule_file(f"{name}.rule", rule_file_text(name, co.species[name]))
+                    if co.collaboration is not None:
+                        rd.write_rule_file(
+                            f"{COLLABORATION}.rule",
+                            rule_file_text(
+                                COLLABORATION, co.collaboration, provenance=co.provenance
+                            ),
+                        )
+                    rd.save_checkpoint(
+                        {
+                            "version": CHECKPOINT_VERSION,
+                            "coevolution": co.state_dict(),
+                            "history_lines": lines,
+                        }
+                    )
+                    if co.generation % CURVES_EVERY == 0:
+                        plot_curves(lines, rd.path / "curves.png", title=str(rd.path.name))
+                    display.update(report)
+            finally:
+                display.stop()
+        if lines:
+            plot_curves(lines, rd.path / "curves.png", title=str(rd.path.name))
+    out = sys.stdout
+    if stop.requested and co.generation < r.generations:
+        out.write(
+            f"stopped after generation {co.generation} of {r.generations}; everything is saved in "
+            f"{rd.path}; continue with: zeigler evolve --resume {rd.path}\n"
+        )
+        return 130
+    out.write(f"{rd.path}: {co.generation} generations\n")
+    for name, z in co.species.items():
+        out.write(f"  {name}: best-so-far CR {z.best_cr:.1f} ({len(z.best.rules)} rules)\n")
+    if co.collaboration is not None:
+        c = co.collaboration
+        out.write(
+            f"  {COLLABORATION}: best-so-far CR {c.best_cr:.1f} ({len(c.best.rules)} rules)\n"
+        )
+    return 0

@@ -1,17 +1,239 @@
-"""`zeigler run` (placeholder until its issue lands)."""
+"""`zeigler run`: success rate and payoff of rule files (or a baseline) on held-out maps (SPEC §7).
+
+Maps are drawn from ``zeigler.coevolve.held_out_seeds(seed, maps)``, a
+``SeedSequence`` spawn key no training problem ever uses, so a result is never
+a training score. One rule file runs through the inference engine (R0 = the
+file itself, covering as in training); several rule files run together as a
+collaboration (``zeigler.coevolve.JointController``: at each step the merged
+action of the rules they fire; a contradiction goes to the file given first).
+A run directory stands for its ``collaboration.rule`` (or its only species file).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
 
+from rulelang.ast import RuleSet
 from rulelang.errors import ZeiglerError
 
-HELP = "run (not yet available)"
+HELP = "run rule files (or a baseline) on held-out maps: success rate with a 95% interval"
+
+DEFAULT_MAPS = 200
+DEFAULT_SEED = 1
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {value}")
+    return value
+
+
+def _non_negative(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
+    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("args", nargs="*")
+    parser.add_argument(
+        "rules", nargs="*", metavar="RULES", help="rule files (several: run as a collaboration)"
+    )
+    parser.add_argument(
+        "--task",
+        choices=["avoid", "track", "combined"],
+        help="the task (default: the file's `task` header; several files: combined)",
+    )
+    parser.add_argument(
+        "--maps",
+        type=_positive,
+        default=DEFAULT_MAPS,
+        help=f"held-out maps (default {DEFAULT_MAPS})",
+    )
+    parser.add_argument(
+        "--seed", type=_non_negative, default=DEFAULT_SEED, help="seed of the held-out maps"
+    )
+    parser.add_argument(
+        "--density", type=float, help="obstacle density (default: the simulator's calibrated one)"
+    )
+    parser.add_argument(
+        "--baseline", choices=["reactive", "random"], help="run a simulator baseline instead"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--render", metavar="PNG", help="draw the first episode to this file")
+    parser.add_argument(
+        "--trace", action="store_true", help="print the engine trace of the first map (one file)"
+    )
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95% by default)."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _resolve(path: Path) -> Path:
+    """A rule file, or the rule file a run directory stands for."""
+    if not path.is_dir():
+        return path
+    collab = path / "collaboration.rule"
+    if collab.is_file():
+        return collab
+    rules = sorted(p for p in path.glob("*.rule"))
+    if len(rules) == 1:
+        return rules[0]
+    raise ZeiglerError(
+        f"{path}: a directory without collaboration.rule; name the rule file(s) to run"
+    )
+
+
+def load_rule_files(paths: list[str], schema: Any) -> list[tuple[str, RuleSet]]:
+    """Read and parse rule files (run directories resolved); errors say which file."""
+    from rulelang.parser import parse
+
+    out = []
+    for p in paths:
+        path = _resolve(Path(p))
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ZeiglerError(f"{path}: no such file") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise ZeiglerError(f"{path}: cannot read: {e}") from None
+        out.append((str(path), parse(text, file=str(path), schema=schema)))
+    return out
+
+
+class _TracedRules:
+    """A one-episode rule controller that records the engine's trace."""
+
+    def __init__(self, engine: Any) -> None:
+        self.engine = engine
+        self.run: Any = None
+
+    def reset(self, n_episodes: int, rng: Any) -> None:
+        from rulelang.engine import BatchInference
+
+        self.run = BatchInference(self.engine, n_episodes, rng, trace=True)
+
+    def act(self, obs: Any, active: Any) -> Any:
+        return self.run.step(obs, active)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise ZeiglerError("zeigler run is not available yet")
+    import numpy as np
+
+    from robotsim.batch import run_episodes
+    from robotsim.config import SimConfig, SimConfigError, obs_names
+    from robotsim.controllers import RandomController, ReactiveController
+    from zeigler.coevolve import JointController, held_out_seeds
+    from zeigler.merge import Representative
+    from zeigler.robot_task import default_engine_config, schema_for
+
+    if args.baseline and args.rules:
+        raise ZeiglerError("give rule files or --baseline, not both")
+    if not args.baseline and not args.rules:
+        raise ZeiglerError(
+            "zeigler run: give one or more rule files, or --baseline reactive|random"
+        )
+    try:
+        sim = (
+            SimConfig()
+            if args.density is None
+            else SimConfig().replace(obstacle_density=args.density)
+        )
+    except SimConfigError as e:
+        raise ZeiglerError(str(e)) from None
+    schema = schema_for(sim)
+    files = load_rule_files(args.rules, schema) if args.rules else []
+    task = args.task
+    if task is None:
+        if len(files) > 1:
+            task = "combined"
+        elif files and files[0][1].header.task in ("avoid", "track", "combined"):
+            task = files[0][1].header.task
+        else:
+            raise ZeiglerError("say which task to run with --task avoid|track|combined")
+    if args.trace and len(files) != 1:
+        raise ZeiglerError("--trace shows the inference engine of one rule file")
+    controller: Any
+    if args.baseline == "reactive":
+        controller, label = ReactiveController(sim), "reactive baseline"
+    elif args.baseline == "random":
+        controller, label = RandomController(sim), "random baseline"
+    elif len(files) == 1:
+        from zeigler.controller import RuleController
+
+        rs = files[0][1]
+        controller = RuleController(rs.rules, rs.rules, schema, default_engine_config(task, sim))
+        label = files[0][0]
+    else:
+        reps = [
+            Representative.from_rule_set(rs.header.species or Path(name).stem, rs, 0.0)
+            for name, rs in files
+        ]
+        controller = JointController(reps, obs_names(sim))
+        label = " + ".join(name for name, _ in files)
+    seeds = held_out_seeds(args.seed, args.maps)
+    res = run_episodes(task, controller, seeds, sim, record=args.render is not None)
+    n = int(res.success.size)
+    wins = int(np.sum(res.success))
+    lo, hi = wilson_interval(wins, n)
+    rate = wins / n if n else 0.0
+    mean_payoff = float(np.mean(res.payoff)) if n else 0.0
+    if args.render:
+        from robotsim.render import render_episode
+
+        try:
+            render_episode(res, args.render, episode=0, config=sim)
+        except OSError as e:
+            raise ZeiglerError(f"{args.render}: cannot write the picture: {e}") from None
+    out: dict[str, Any] = {
+        "task": task,
+        "maps": n,
+        "seed": args.seed,
+        "density": sim.obstacle_density,
+        "controller": label,
+        "success_rate": rate,
+        "ci_low": lo,
+        "ci_high": hi,
+        "mean_payoff": mean_payoff,
+    }
+    if args.json:
+        print(json.dumps(out, sort_keys=True))
+    else:
+        print(
+            f"{label}: task {task}, {n} held-out maps (seed {args.seed}, density "
+            f"{sim.obstacle_density:g}): success {100 * rate:.1f}% "
+            f"(95% CI {100 * lo:.1f}-{100 * hi:.1f}%), mean payoff {mean_payoff:.3f}"
+        )
+    if args.trace:
+        from rich.console import Console
+
+        from rulelang.engine import Engine
+        from rulelang.trace import render_trace
+
+        rs = files[0][1]
+        traced = _TracedRules(
+            Engine(rs.rules, schema, r0=rs.rules, config=default_engine_config(task, sim))
+        )
+        run_episodes(task, traced, seeds[:1], sim)
+        Console(file=sys.stdout).print(render_trace(traced.run.trace, traced.run.stats.rules))
+    return 0

@@ -1,17 +1,186 @@
-"""`zeigler show` (placeholder until its issue lands)."""
+"""`zeigler show RUN`: a run directory's configuration, progress and best rules.
+
+Reads only; never writes to the run directory. The best rules are printed as
+the dissertation's section 4.4.1 table (``--format rules``: in the rule
+language), highlighted when the output is a terminal.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
+from typing import Any
 
 from rulelang.errors import ZeiglerError
 
-HELP = "show (not yet available)"
+HELP = "summarise a run directory: configuration, generations done, CR per species, best rules"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("args", nargs="*")
+    parser.add_argument("run_dir", metavar="RUN", help="a run directory made by zeigler evolve")
+    parser.add_argument(
+        "--format",
+        choices=["table", "rules"],
+        default="table",
+        help="best rules as the section 4.4.1 table (default) or in the rule language",
+    )
+
+
+def _last_lines(lines: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    last: dict[str, dict[str, Any]] = {}
+    for line in lines:
+        if isinstance(line, dict) and "species" in line:
+            last[str(line["species"])] = line
+    return last
+
+
+def rule_table(rs: Any, schema: Any) -> Any:
+    """The rules in the dissertation's section 4.4.1 layout, as a rich table.
+
+    Columns ``speed|sonar_1..7|o_s_1..3 / Δspeed|Δdirection`` (internal sensors
+    only when a rule uses them), then the strength. A cell holds the exact value,
+    ``lo-hi`` for an interval, ``·`` for don't care; 220 (nothing seen) is dimmed.
+    Action sequences show their steps separated by ``;``.
+    """
+    from rich.table import Table
+    from rich.text import Text
+
+    from rulelang.table import default_labels
+
+    labels = default_labels(schema)
+    used = {c.sensor for r in rs.rules for c in r.conditions}
+    internal = {"last_turn", "time", "steps"}
+    sensors = [n for n in schema.sensor_names if n not in internal or n in used]
+    nothing = {v.domain.extra[0] for v in schema.sensors if len(v.domain.extra) == 1}
+    table = Table(show_edge=False, pad_edge=False, box=None, header_style="bold")
+    for n in sensors:
+        table.add_column(labels.get(n, n), justify="right")
+    for k, n in enumerate(schema.action_names):
+        table.add_column(("/ " if k == 0 else "") + labels.get(n, n), justify="right", style="cyan")
+    table.add_column("strength", justify="right", style="green")
+    for r in rs.rules:
+        cells: list[Any] = []
+        for n in sensors:
+            c = r.condition_for(n)
+            if c is None:
+                cells.append(Text("·", style="dim"))
+            elif c.lo == c.hi:
+                cells.append(Text(str(c.lo), style="dim" if c.lo in nothing else ""))
+            else:
+                cells.append(Text(f"{c.lo}-{c.hi}", style="yellow"))
+        for n in schema.action_names:
+            vals = [a.as_dict().get(n) for a in r.actions]
+            cells.append(
+                "; ".join("·" if v is None else (f"+{v}" if v > 0 else str(v)) for v in vals)
+            )
+        cells.append(f"{r.strength:g}")
+        table.add_row(*cells)
+    return table
+
+
+def _highlight(text: str) -> Any:
+    """Rule-language text highlighted with the project's Pygments lexer."""
+    from rich.syntax import Syntax
+
+    from rulelang.lexer import RuleLexer
+
+    return Syntax(text, RuleLexer(), theme="ansi_dark", background_color="default")
 
 
 def run(args: argparse.Namespace) -> int:
-    raise ZeiglerError("zeigler show is not available yet")
+    from rich.console import Console
+    from rich.table import Table
+
+    from rulelang.parser import parse
+    from zeigler.cli.evolve import CHECKPOINT_VERSION, CONFIG_VERSION
+    from zeigler.robot_schema import robot_schema
+    from zeigler.rundir import RunDirectory, read_json
+    from zeigler.species import COLLABORATION
+
+    path = Path(args.run_dir)
+    if not path.is_dir():
+        what = "not a directory" if path.exists() else "no such run directory"
+        raise ZeiglerError(f"{path}: {what}")
+    rd = RunDirectory.open(path)
+    cfg = rd.config
+    if cfg.get("version") != CONFIG_VERSION:
+        raise ZeiglerError(
+            f"{rd.run_file}: run made by another version ({cfg.get('version')!r}, "
+            f"expected {CONFIG_VERSION!r})"
+        )
+    lines: list[dict[str, Any]] = []
+    generation = 0
+    if rd.has_checkpoint():
+        ck = read_json(rd.checkpoint_file)
+        if not isinstance(ck, dict) or ck.get("version") != CHECKPOINT_VERSION:
+            raise ZeiglerError(
+                f"{rd.checkpoint_file}: not a checkpoint of this version "
+                f"(expected {CHECKPOINT_VERSION!r})"
+            )
+        lines = list(ck.get("history_lines") or [])
+        try:
+            generation = int(ck["coevolution"]["generation"])
+        except (KeyError, TypeError, ValueError):
+            raise ZeiglerError(f"{rd.checkpoint_file}: no generation count") from None
+    try:
+        species = [(str(s["name"]), str(s["task"]), str(s["file"])) for s in cfg["species"]]
+        z = cfg["zeigler"]
+        seed = cfg["seed"]
+        planned = cfg["generations"]
+    except (KeyError, TypeError) as e:
+        raise ZeiglerError(f"{rd.run_file}: incomplete run configuration ({e!r})") from None
+
+    # A pipe or file gets wide lines (no wrapping); a terminal its own width.
+    console = Console(file=sys.stdout, width=None if sys.stdout.isatty() else 200)
+    console.print(f"[bold]{rd.path}[/bold]: {generation} of {planned} generations done")
+    console.print(
+        f"seed {seed}; model {z.get('model')}; population {z.get('max_population')}; "
+        f"problem space {z.get('problem_space_size')}; problems {z.get('problems')} "
+        f"(re-test {z.get('retest_problems')})"
+    )
+    last = _last_lines(lines)
+    table = Table(title="species")
+    for col in ("species", "task", "seed file", "best-so-far CR", "last CR", "rules", "master"):
+        table.add_column(
+            col, justify="right" if "CR" in col or col in ("rules", "master") else "left"
+        )
+    names = [(n, t, f) for n, t, f in species]
+    if len(species) > 1:
+        names.append((COLLABORATION, "combined", "(merged)"))
+    schema = robot_schema()
+    parsed: dict[str, Any] = {}
+    for name, _task, _file in names:
+        rule_file = rd.path / f"{name}.rule"
+        if rule_file.is_file():
+            try:
+                text = rule_file.read_text(encoding="utf-8")
+                parsed[name] = (text, parse(text, file=str(rule_file), schema=schema))
+            except (OSError, UnicodeDecodeError) as e:
+                raise ZeiglerError(f"{rule_file}: cannot read: {e}") from None
+    for name, task, file in names:
+        file = Path(file).name
+        line = last.get(name, {})
+        best = line.get("best_cr")
+        cr = line.get("cr")
+        size = str(len(parsed[name][1].rules)) if name in parsed else "-"
+        table.add_row(
+            name,
+            task,
+            file,
+            "-" if best is None else f"{float(best):.1f}",
+            "-" if cr is None else f"{float(cr):.1f}",
+            size,
+            str(line.get("master_size", "-")),
+        )
+    console.print(table)
+    for name, _task, _file in names:
+        if name not in parsed:
+            continue
+        text, rs = parsed[name]
+        console.rule(f"{name}.rule")
+        if args.format == "rules":
+            console.print(_highlight(text))
+        else:
+            console.print(rule_table(rs, schema))
+    return 0
