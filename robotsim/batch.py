@@ -1,0 +1,310 @@
+"""B episodes stepped in lockstep as numpy arrays, and ``run_episodes`` (SPEC §4).
+
+Per step t: observe (sensors at time t) → the controller acts → speed and heading
+change within the limits → the robot moves along its heading unless the swept
+segment meets an obstacle or the area's edge → the object moves to its position at
+t + 1 → the task's failure tests. ``steps_survived`` counts the steps completed
+before the failing one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from robotsim.config import SimConfig
+from robotsim.controllers import BatchController
+from robotsim.robot import apply_action, clip_actions
+from robotsim.sensors import (
+    PaddedGrid,
+    apply_object_noise,
+    apply_sonar_noise,
+    cast_rays,
+    object_view,
+    quantise,
+)
+from robotsim.tasks import Failure, Task, get_task, payoff
+from robotsim.world import Scenarios, SeedLike, controller_rng, generate_scenarios
+
+__all__ = ["BatchSim", "EpisodeResults", "Trajectories", "run_episodes"]
+
+_DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectories:
+    """What happened at every step (``record=True``); rows past an episode's end are NaN / -1.
+
+    Attributes:
+        robot: ``(B, T+1, 2)`` robot position after each step (index 0 = start).
+        heading: ``(B, T+1)`` robot heading, degrees.
+        speed: ``(B, T+1)`` robot speed.
+        obs: ``(B, T+1, n_obs)`` the observation at each step (-1 after the end).
+        actions: ``(B, T, 2)`` the clipped actions applied (0 after the end).
+        object: ``(B, T+1, 2)`` object path.
+        occupancy: ``(B, rows, cols)`` obstacle grids.
+        end_step: ``(B,)`` index of the last valid row of ``robot``.
+        collision_point: ``(B, 2)`` where the swept segment first met an obstacle (NaN if none).
+    """
+
+    robot: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    obs: np.ndarray
+    actions: np.ndarray
+    object: np.ndarray
+    occupancy: np.ndarray
+    end_step: np.ndarray
+    collision_point: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeResults:
+    """Outcome of B episodes.
+
+    Attributes:
+        payoff: ``(B,)`` SPEC §4 payoff.
+        success: ``(B,)`` the task was done for MAX_STEP steps.
+        steps_survived: ``(B,)`` steps completed before failing (MAX_STEP on success).
+        failure: ``(B,)`` int8 :class:`~robotsim.tasks.Failure` codes.
+        distance: ``(B,)`` path length travelled.
+        max_displacement: ``(B,)`` farthest straight-line distance from the start (D9).
+        bumps: ``(B,)`` collisions that only stopped the robot (``track``).
+        trajectories: per-step record when run with ``record=True``.
+    """
+
+    payoff: np.ndarray
+    success: np.ndarray
+    steps_survived: np.ndarray
+    failure: np.ndarray
+    distance: np.ndarray
+    max_displacement: np.ndarray
+    bumps: np.ndarray
+    trajectories: Trajectories | None = None
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of episodes that succeeded."""
+        return float(self.success.mean()) if self.success.size else 0.0
+
+
+class BatchSim:
+    """The state of B episodes stepped together."""
+
+    def __init__(
+        self, task: str | Task, scenarios: Scenarios, config: SimConfig, *, record: bool = False
+    ) -> None:
+        self.task = get_task(task)
+        self.config = config
+        self.sc = scenarios
+        b = scenarios.n_episodes
+        self.n = b
+        self.grid = PaddedGrid(scenarios.occupancy, config.cell_size)
+        self.x = scenarios.robot_start[:, 0].astype(float).copy()
+        self.y = scenarios.robot_start[:, 1].astype(float).copy()
+        self.heading = np.mod(scenarios.robot_heading.astype(float), 360.0)
+        self.speed = np.full(b, config.initial_speed, dtype=np.int64)
+        self.last_turn = np.zeros(b, dtype=np.int64)
+        self.moved = np.zeros(b, dtype=np.int64)
+        self.t = 0
+        self.active = np.ones(b, dtype=bool)
+        self.failure = np.zeros(b, dtype=np.int8)
+        self.survived = np.zeros(b, dtype=np.int64)
+        self.distance = np.zeros(b)
+        self.max_disp = np.zeros(b)
+        self.bumps = np.zeros(b, dtype=np.int64)
+        self.obs = np.zeros((b, config.n_obs), dtype=np.int64)
+        self._ray_offsets = np.array(config.ray_offsets)
+        self.record = record
+        self.collision_point = np.full((b, 2), np.nan)
+        self.end_step = np.full(b, config.max_step, dtype=np.int64)
+        if record:
+            t1 = config.max_step + 1
+            self.rec_robot = np.full((b, t1, 2), np.nan)
+            self.rec_heading = np.full((b, t1), np.nan)
+            self.rec_speed = np.full((b, t1), -1, dtype=np.int64)
+            self.rec_obs = np.full((b, t1, config.n_obs), -1, dtype=np.int64)
+            self.rec_actions = np.zeros((b, config.max_step, 2), dtype=np.int64)
+            self.rec_robot[:, 0, 0], self.rec_robot[:, 0, 1] = self.x, self.y
+            self.rec_heading[:, 0] = self.heading
+            self.rec_speed[:, 0] = self.speed
+
+    @property
+    def done(self) -> bool:
+        """True when every episode has ended."""
+        return not bool(self.active.any())
+
+    def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """Update and return the ``(B, n_obs)`` observations at time ``t`` of ``rows``
+        (default: the active episodes; other rows keep their last values)."""
+        idx = np.flatnonzero(self.active) if rows is None else np.asarray(rows, dtype=np.int64)
+        if idx.size == 0:
+            return self.obs
+        c = self.config
+        t = min(self.t, c.max_step)
+        ns, no = c.no_of_sensors, c.no_of_object_sensors
+        x, y, h = self.x[idx], self.y[idx], self.heading[idx]
+        nr = self._ray_offsets.size
+        ang = (h[:, None] + self._ray_offsets[None, :]).reshape(-1)
+        dist = cast_rays(
+            self.grid,
+            np.repeat(idx, nr),
+            np.repeat(x, nr),
+            np.repeat(y, nr),
+            ang,
+            float(c.range_of_sensor),
+        )
+        cell = dist.reshape(idx.size, ns, c.rays_per_cell).min(axis=2)
+        nrm = self.sc.normals[idx, t]
+        uni = self.sc.uniforms[idx, t]
+        noisy, seen = apply_sonar_noise(
+            cell, nrm[:, :ns], uni[:, :ns], uni[:, ns : 2 * ns], uni[:, 2 * ns : 3 * ns], c
+        )
+        sonar = quantise(noisy, seen, c, c.range_of_sensor)
+        which, odist = object_view(
+            x, y, h, self.sc.object_path[idx, t, 0], self.sc.object_path[idx, t, 1], c
+        )
+        oseen = which[:, None] == np.arange(no)[None, :]
+        od = np.broadcast_to(odist[:, None], (idx.size, no))
+        onoisy, oseen = apply_object_noise(od, oseen, nrm[:, ns:], uni[:, 3 * ns :], c)
+        objs = quantise(onoisy, oseen, c, c.object_sensor_range)
+        o = self.obs
+        o[idx, 0] = self.speed[idx]
+        o[idx, 1 : 1 + ns] = sonar
+        o[idx, 1 + ns : 1 + ns + no] = objs
+        o[idx, 1 + ns + no] = self.last_turn[idx]
+        o[idx, 2 + ns + no] = t
+        o[idx, 3 + ns + no] = self.moved[idx]
+        if self.record:
+            self.rec_obs[idx, t] = o[idx]
+        return o
+
+    def step(self, actions: np.ndarray) -> None:
+        """Advance every active episode by one step with ``(B, 2)`` actions."""
+        c = self.config
+        if self.done or self.t >= c.max_step:
+            return
+        idx = np.flatnonzero(self.active)
+        t = self.t
+        a = clip_actions(np.asarray(actions)[idx], c)
+        sp, hd, turn = apply_action(self.speed[idx], self.heading[idx], a, c)
+        self.heading[idx] = hd
+        self.last_turn[idx] = turn
+        if self.record:
+            self.rec_actions[idx, t] = a
+        moving = sp > 0
+        hit_t = np.full(idx.size, np.inf)
+        if moving.any():
+            m = np.flatnonzero(moving)
+            hit_t[m] = cast_rays(
+                self.grid, idx[m], self.x[idx[m]], self.y[idx[m]], hd[m], sp[m].astype(float)
+            )
+        hit = moving & (hit_t <= sp)
+        rad = hd * _DEG
+        dx, dy = np.cos(rad), np.sin(rad)
+        if hit.any():
+            hr = idx[hit]
+            self.collision_point[hr, 0] = self.x[hr] + hit_t[hit] * dx[hit]
+            self.collision_point[hr, 1] = self.y[hr] + hit_t[hit] * dy[hit]
+            if self.task.fail_on_collision:
+                self._end(hr, Failure.COLLISION, t)
+            else:
+                self.bumps[hr] += 1
+            sp = np.where(hit, 0, sp)
+        go = moving & ~hit
+        g = idx[go]
+        self.x[g] = self.x[g] + sp[go] * dx[go]
+        self.y[g] = self.y[g] + sp[go] * dy[go]
+        self.moved[g] += 1
+        self.distance[g] += sp[go]
+        ddx = self.x[g] - self.sc.robot_start[g, 0]
+        ddy = self.y[g] - self.sc.robot_start[g, 1]
+        self.max_disp[g] = np.maximum(self.max_disp[g], np.sqrt(ddx * ddx + ddy * ddy))
+        self.speed[idx] = sp
+        self.t = t + 1
+        if self.task.fail_on_loss:
+            live = idx[self.active[idx]]
+            which, _ = object_view(
+                self.x[live],
+                self.y[live],
+                self.heading[live],
+                self.sc.object_path[live, t + 1, 0],
+                self.sc.object_path[live, t + 1, 1],
+                c,
+            )
+            self._end(live[which < 0], Failure.LOST, t)
+        if self.record:
+            live = idx[self.active[idx]]
+            self.rec_robot[live, t + 1, 0] = self.x[live]
+            self.rec_robot[live, t + 1, 1] = self.y[live]
+            self.rec_heading[live, t + 1] = self.heading[live]
+            self.rec_speed[live, t + 1] = self.speed[live]
+        if self.t == c.max_step:
+            live = np.flatnonzero(self.active)
+            if self.task.needs_distance:
+                short = live[self.max_disp[live] < c.min_distance]
+                self._end(short, Failure.TOO_CLOSE, c.max_step)
+                self.end_step[short] = c.max_step
+            live = np.flatnonzero(self.active)
+            self.survived[live] = c.max_step
+            self.active[live] = False
+
+    def _end(self, rows: np.ndarray, reason: Failure, n: int) -> None:
+        self.active[rows] = False
+        self.failure[rows] = int(reason)
+        self.survived[rows] = n
+        self.end_step[rows] = n
+
+    def results(self) -> EpisodeResults:
+        """The outcome so far (call when :attr:`done`)."""
+        success = (self.failure == Failure.NONE) & ~self.active & (self.t >= self.config.max_step)
+        traj = None
+        if self.record:
+            traj = Trajectories(
+                robot=self.rec_robot,
+                heading=self.rec_heading,
+                speed=self.rec_speed,
+                obs=self.rec_obs,
+                actions=self.rec_actions,
+                object=self.sc.object_path,
+                occupancy=self.sc.occupancy,
+                end_step=self.end_step.copy(),
+                collision_point=np.where(
+                    (self.failure == Failure.COLLISION)[:, None], self.collision_point, np.nan
+                ),
+            )
+        return EpisodeResults(
+            payoff=payoff(self.survived, success, self.config),
+            success=success,
+            steps_survived=self.survived.copy(),
+            failure=self.failure.copy(),
+            distance=self.distance.copy(),
+            max_displacement=self.max_disp.copy(),
+            bumps=self.bumps.copy(),
+            trajectories=traj,
+        )
+
+
+def run_episodes(
+    task: str | Task,
+    controller: BatchController,
+    seeds: Sequence[SeedLike],
+    config: SimConfig | None = None,
+    *,
+    record: bool = False,
+) -> EpisodeResults:
+    """Run one episode per seed, all in lockstep, with ``controller`` (SPEC §4).
+
+    Episode i's world, object path, robot start and sensor noise come from ``seeds[i]``
+    alone; the controller gets one random stream derived from all the seeds.
+    """
+    cfg = config or SimConfig()
+    sim = BatchSim(task, generate_scenarios(seeds, cfg), cfg, record=record)
+    controller.reset(sim.n, controller_rng(seeds))
+    while not sim.done:
+        obs = sim.observe()
+        sim.step(np.asarray(controller.act(obs, sim.active.copy())))
+    return sim.results()

@@ -1,0 +1,213 @@
+"""Pictures of episodes: map, robot and object paths, sonar fans, the end point (PNG / GIF).
+
+matplotlib is imported only when a picture is drawn (Agg backend, no display needed).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robotsim.batch import EpisodeResults, Trajectories
+from robotsim.config import SimConfig
+from robotsim.tasks import Failure
+
+__all__ = ["render_episode", "render_gif"]
+
+_FAILURE_LABEL = {
+    Failure.NONE: "success",
+    Failure.COLLISION: "collision",
+    Failure.LOST: "object lost",
+    Failure.TOO_CLOSE: "too close to start",
+}
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _draw_map(ax: Any, occ: np.ndarray, config: SimConfig) -> None:
+    from matplotlib.colors import ListedColormap
+
+    ax.imshow(
+        occ.astype(float),
+        origin="lower",
+        extent=(0, config.maxx, 0, config.maxy),
+        cmap=ListedColormap(["white", "#555555"]),
+        vmin=0,
+        vmax=1,
+        interpolation="nearest",
+    )
+    ax.set_xlim(0, config.maxx)
+    ax.set_ylim(0, config.maxy)
+    ax.set_aspect("equal")
+    ax.plot([0, config.maxx, config.maxx, 0, 0], [0, 0, config.maxy, config.maxy, 0], "k-", lw=2)
+
+
+def _draw_fan(ax: Any, traj: Trajectories, i: int, t: int, config: SimConfig) -> None:
+    """Sonar cells as wedges out to their reading (faint when nothing is seen)."""
+    from matplotlib.patches import Wedge
+
+    x, y = traj.robot[i, t]
+    h = traj.heading[i, t]
+    obs = traj.obs[i, t]
+    if not (np.isfinite(x) and obs[0] >= 0):
+        return
+    half = 0.5 * config.viewing_angle
+    for k, off in enumerate(config.sonar_offsets):
+        r = int(obs[1 + k])
+        seen = r < config.no_obstacle
+        ax.add_patch(
+            Wedge(
+                (x, y),
+                r if seen else config.range_of_sensor,
+                h + off - half,
+                h + off + half,
+                facecolor="tab:orange" if seen else "none",
+                edgecolor="tab:orange",
+                alpha=0.35 if seen else 0.25,
+                lw=0.6,
+            )
+        )
+    ow = 0.5 * config.object_sensor_width
+    for k, off in enumerate(config.object_offsets):
+        r = int(obs[1 + config.no_of_sensors + k])
+        if r < config.no_obstacle:
+            ax.add_patch(
+                Wedge((x, y), r, h + off - ow, h + off + ow, facecolor="tab:green", alpha=0.3)
+            )
+
+
+def render_episode(
+    results: EpisodeResults,
+    path: str | os.PathLike[str],
+    *,
+    episode: int = 0,
+    config: SimConfig | None = None,
+    fan_steps: Sequence[int] | None = None,
+    title: str | None = None,
+) -> Path:
+    """Draw one recorded episode to a PNG file (written atomically) and return its path.
+
+    Args:
+        results: results of ``run_episodes(..., record=True)``.
+        path: the PNG file to write.
+        episode: which episode of the batch.
+        config: the configuration the episodes ran with.
+        fan_steps: steps at which to draw the sonar and object-sensor fans
+            (default: start, every 25 steps, and the last step).
+        title: the figure title (default: outcome and payoff).
+    """
+    cfg = config or SimConfig()
+    traj = _traj(results)
+    plt = _pyplot()
+    i = episode
+    end = int(traj.end_step[i])
+    fig, ax = plt.subplots(figsize=(6.4, 6.4), dpi=110)
+    try:
+        _draw_map(ax, traj.occupancy[i], cfg)
+        obj = traj.object[i, : end + 2]
+        ax.plot(obj[:, 0], obj[:, 1], "-", color="tab:green", lw=1.5, label="object path")
+        ax.plot(*obj[0], "o", color="tab:green", ms=6)
+        rob = traj.robot[i, : end + 1]
+        ax.plot(rob[:, 0], rob[:, 1], "-", color="tab:blue", lw=1.8, label="robot path")
+        ax.plot(*rob[0], "s", color="tab:blue", ms=7, label="robot start")
+        steps = list(fan_steps) if fan_steps is not None else [*range(0, end, 25), end]
+        for t in steps:
+            if 0 <= t <= end:
+                _draw_fan(ax, traj, i, t, cfg)
+                ax.annotate(str(t), rob[t], fontsize=7, xytext=(3, 3), textcoords="offset points")
+        code = Failure(int(results.failure[i]))
+        if code == Failure.COLLISION and np.isfinite(traj.collision_point[i, 0]):
+            ax.plot(*traj.collision_point[i], "rX", ms=12, label="collision")
+        elif code == Failure.LOST:
+            ax.plot(*rob[end], "mX", ms=12, label="object lost")
+            ax.plot(*traj.object[i, end + 1], "mo", ms=7, mfc="none")
+        else:
+            ax.plot(*rob[end], "b*", ms=11, label="end")
+        head = f"{_FAILURE_LABEL[code]} after {int(results.steps_survived[i])} steps, "
+        ax.set_title(title or head + f"payoff {float(results.payoff[i]):.3f}", fontsize=10)
+        ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+        return _save(fig, Path(path), "png")
+    finally:
+        plt.close(fig)
+
+
+def render_gif(
+    results: EpisodeResults,
+    path: str | os.PathLike[str],
+    *,
+    episode: int = 0,
+    config: SimConfig | None = None,
+    fps: int = 10,
+) -> Path:
+    """Animate one recorded episode to a GIF (needs pillow) and return its path."""
+    cfg = config or SimConfig()
+    traj = _traj(results)
+    plt = _pyplot()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    i = episode
+    end = int(traj.end_step[i])
+    fig, ax = plt.subplots(figsize=(4.8, 4.8), dpi=80)
+    try:
+        _draw_map(ax, traj.occupancy[i], cfg)
+        (rline,) = ax.plot([], [], "-", color="tab:blue", lw=1.5)
+        (oline,) = ax.plot([], [], "-", color="tab:green", lw=1.2)
+        (rdot,) = ax.plot([], [], "s", color="tab:blue", ms=5)
+        (odot,) = ax.plot([], [], "o", color="tab:green", ms=5)
+
+        def frame(t: int) -> list[Any]:
+            for p in list(ax.patches):
+                p.remove()
+            rline.set_data(traj.robot[i, : t + 1, 0], traj.robot[i, : t + 1, 1])
+            oline.set_data(traj.object[i, : t + 1, 0], traj.object[i, : t + 1, 1])
+            rdot.set_data([traj.robot[i, t, 0]], [traj.robot[i, t, 1]])
+            odot.set_data([traj.object[i, t, 0]], [traj.object[i, t, 1]])
+            _draw_fan(ax, traj, i, t, cfg)
+            ax.set_title(f"step {t}", fontsize=9)
+            return [rline, oline, rdot, odot]
+
+        anim = FuncAnimation(fig, frame, frames=range(end + 1), blit=False)
+        target = Path(path)
+        fd, tmp = tempfile.mkstemp(suffix=".gif", dir=target.parent or Path("."))
+        os.close(fd)
+        try:
+            anim.save(tmp, writer=PillowWriter(fps=fps))
+            os.replace(tmp, target)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return target
+    finally:
+        plt.close(fig)
+
+
+def _traj(results: EpisodeResults) -> Trajectories:
+    if results.trajectories is None:
+        raise ValueError("results carry no trajectories: run with record=True")
+    return results.trajectories
+
+
+def _save(fig: Any, target: Path, fmt: str) -> Path:
+    fd, tmp = tempfile.mkstemp(suffix="." + fmt, dir=target.parent or Path("."))
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format=fmt, bbox_inches="tight")
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return target

@@ -1,0 +1,199 @@
+"""Vectorised sensing: grid ray casting, sonar and object sensors, noise, quantisation (SPEC §2).
+
+Ray casting walks each ray cell by cell over the obstacle grid (Amanatides–Woo
+traversal), for all episodes × rays at once; the area outside the map is a ring of
+obstacle cells, so leaving the area is a hit. The same routine detects collisions
+along the swept segment of a step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from robotsim.config import SimConfig
+
+__all__ = [
+    "PaddedGrid",
+    "apply_object_noise",
+    "apply_sonar_noise",
+    "cast_rays",
+    "object_view",
+    "quantise",
+]
+
+_DEG = math.pi / 180.0
+_TINY = 1e-300
+
+
+class PaddedGrid:
+    """The B obstacle grids flattened, with a one-cell ring of obstacles around each map."""
+
+    def __init__(self, occupancy: np.ndarray, cell_size: float) -> None:
+        b, rows, cols = occupancy.shape
+        padded = np.ones((b, rows + 2, cols + 2), dtype=bool)
+        padded[:, 1:-1, 1:-1] = occupancy
+        self.flat = padded.reshape(-1)
+        self.stride = cols + 2
+        self.plane = (rows + 2) * (cols + 2)
+        self.cell = float(cell_size)
+        self.rows = rows
+        self.cols = cols
+
+
+def cast_rays(
+    grid: PaddedGrid,
+    episode: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    angle_deg: np.ndarray,
+    max_len: np.ndarray | float,
+) -> np.ndarray:
+    """Distance along each ray to the first obstacle cell (or the area's edge), inf if beyond.
+
+    Args:
+        grid: the padded obstacle grids.
+        episode: ``(N,)`` episode index of each ray.
+        x, y: ``(N,)`` ray origins (inside the area).
+        angle_deg: ``(N,)`` ray directions, degrees counter-clockwise from +x.
+        max_len: ray length; hits farther than this are reported as ``inf``.
+
+    Returns:
+        ``(N,)`` float distance ``t`` with the hit point ``origin + t * direction``.
+    """
+    n = x.shape[0]
+    a = angle_deg * _DEG
+    dx = np.cos(a)
+    dy = np.sin(a)
+    c = grid.cell
+    length = np.broadcast_to(np.asarray(max_len, dtype=float), (n,))
+    ix = np.floor(x / c).astype(np.int64)
+    iy = np.floor(y / c).astype(np.int64)
+    base = episode.astype(np.int64) * grid.plane + 1 + grid.stride
+    hit = np.full(n, np.inf)
+    start_occ = np.take(grid.flat, base + iy * grid.stride + ix, mode="clip")
+    hit[start_occ] = 0.0
+    live = ~start_occ
+    # The walk works on compacted copies of the rays still going. A ray parallel to an
+    # axis gets a tiny positive component instead, so its crossing time there is inf.
+    orig = np.flatnonzero(live)
+    x, y, ix, iy, dx, dy, length, base = (v[live] for v in (x, y, ix, iy, dx, dy, length, base))
+    stride = grid.stride
+    cell = base + iy * stride + ix
+    dx = np.where(dx == 0.0, _TINY, dx)
+    dy = np.where(dy == 0.0, _TINY, dy)
+    px = dx > 0
+    py = dy > 0
+    # Coordinates of the next cell boundary on each axis, and the steps between them.
+    # Per-ray values live in two packed arrays so compaction is two gathers.
+    f = np.stack(
+        [
+            x,
+            y,
+            (ix + px) * c,
+            (iy + py) * c,
+            dx,
+            dy,
+            length,
+            np.where(px, c, -c),
+            np.where(py, c, -c),
+        ]
+    )
+    k = np.stack([orig, cell, np.where(px, 1, -1), np.where(py, stride, -stride)])
+    n_alive = orig.size
+    with np.errstate(over="ignore"):
+        while n_alive:
+            x, y, bx, by, dx, dy, length, sbx, sby = f
+            orig, cell, scx, scy = k
+            alive = np.ones(n_alive, dtype=bool)
+            while True:
+                tmx = (bx - x) / dx
+                tmy = (by - y) / dy
+                ux = tmx <= tmy
+                t = np.minimum(tmx, tmy)
+                np.add(bx, sbx, out=bx, where=ux)
+                np.add(by, sby, out=by, where=~ux)
+                cell += np.where(ux, scx, scy)
+                occ = np.take(grid.flat, cell, mode="clip")
+                within = t <= length
+                got = occ & within & alive
+                if got.any():
+                    hit[orig[got]] = t[got]
+                alive &= within & ~occ
+                n_alive = int(np.count_nonzero(alive))
+                if n_alive < 0.6 * alive.size:
+                    # Compact: keep working only on the rays still going.
+                    f = f[:, alive]
+                    k = k[:, alive]
+                    break
+    return hit
+
+
+def quantise(distance: np.ndarray, seen: np.ndarray, config: SimConfig, limit: int) -> np.ndarray:
+    """Schema grid value of each reading: ``round(d / STEP) * STEP`` in 0..limit, or NO_OBSTACLE."""
+    step = config.step_of_range
+    q = np.floor(np.clip(distance, 0.0, float(limit)) / step + 0.5) * step
+    q = np.minimum(q, limit)
+    return np.where(seen, q, config.no_obstacle).astype(np.int64)
+
+
+def apply_sonar_noise(
+    distance: np.ndarray,
+    normal: np.ndarray,
+    u_miss: np.ndarray,
+    u_ghost: np.ndarray,
+    u_ghost_dist: np.ndarray,
+    config: SimConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy sonar distances and seen flags from true distances (inf = nothing in range).
+
+    A real echo is missed with probability ``sonar_miss_prob``, otherwise it gets
+    Gaussian noise of s.d. ``sonar_noise_sd``; a cell that sees nothing reads a ghost
+    at a uniform distance in 0..range with probability ``sonar_ghost_prob``.
+    """
+    seen = np.isfinite(distance)
+    real = seen & (u_miss >= config.sonar_miss_prob)
+    ghost = ~seen & (u_ghost < config.sonar_ghost_prob)
+    noisy = np.where(real, distance + config.sonar_noise_sd * normal, 0.0)
+    noisy = np.where(ghost, u_ghost_dist * config.range_of_sensor, noisy)
+    return noisy, real | ghost
+
+
+def apply_object_noise(
+    distance: np.ndarray,
+    seen: np.ndarray,
+    normal: np.ndarray,
+    u_miss: np.ndarray,
+    config: SimConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy object-sensor distances and seen flags (Gaussian noise and misses, no ghosts)."""
+    real = seen & (u_miss >= config.object_miss_prob)
+    return np.where(real, distance + config.object_noise_sd * normal, 0.0), real
+
+
+def object_view(
+    rx: np.ndarray,
+    ry: np.ndarray,
+    heading: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    config: SimConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which object sensor sees the object (``-1`` for none) and its true distance.
+
+    The sensors' views are half-open angular intervals that tile the fan, so at
+    most one sensor sees the object; it must also be within ``object_sensor_range``.
+    """
+    dx = ox - rx
+    dy = oy - ry
+    dist = np.sqrt(dx * dx + dy * dy)
+    bearing = np.arctan2(dy, dx) / _DEG
+    rel = np.mod(bearing - heading + 180.0, 360.0) - 180.0
+    n = config.no_of_object_sensors
+    w = config.object_sensor_width
+    half = 0.5 * n * w
+    rel = np.where(np.isfinite(rel), rel, 360.0)
+    pos = np.floor((half - rel) / w).astype(np.int64)
+    in_view = (pos >= 0) & (pos < n) & (dist <= config.object_sensor_range)
+    return np.where(in_view, pos, -1), dist
