@@ -22,7 +22,7 @@ from robotsim.controllers import (
 )
 from robotsim.reference import EpisodeResult, run_episode
 from robotsim.render import render_episode, render_gif
-from robotsim.tasks import TASKS, Failure, Task, get_task, payoff
+from robotsim.tasks import TASKS, Failure, Task, get_task, payoff, progress
 from robotsim.world import Scenarios, generate_scenarios, seed_sequences
 
 __all__ = [
@@ -51,6 +51,7 @@ __all__ = [
     "get_task",
     "obs_names",
     "payoff",
+    "progress",
     "render_episode",
     "render_gif",
     "run_episode",

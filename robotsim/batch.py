@@ -26,7 +26,7 @@ from robotsim.sensors import (
     object_view,
     quantise,
 )
-from robotsim.tasks import Failure, Task, get_task, payoff
+from robotsim.tasks import Failure, Task, get_task, payoff, progress
 from robotsim.world import Scenarios, SeedLike, controller_rng, generate_scenarios
 
 __all__ = ["BatchSim", "EpisodeResults", "Trajectories", "run_episodes"]
@@ -277,7 +277,12 @@ class BatchSim:
                 ),
             )
         return EpisodeResults(
-            payoff=payoff(self.survived, success, self.config),
+            payoff=payoff(
+                self.survived,
+                success,
+                self.config,
+                progress=progress(self.max_disp, self.task, self.config),
+            ),
             success=success,
             steps_survived=self.survived.copy(),
             failure=self.failure.copy(),

@@ -78,6 +78,9 @@ class SimConfig:
     # Episodes and tasks (MAX_STEP; SPEC D9)
     max_step: int = 100
     min_distance: float = 150.0
+    #: scale a failed avoid/combined episode's payoff by the share of min_distance reached
+    #: (docs/fidelity.md: without it a robot that stops outscores one that moves and crashes)
+    distance_shaping: bool = True
 
     def __post_init__(self) -> None:
         problems: list[str] = []

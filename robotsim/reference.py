@@ -18,7 +18,7 @@ import numpy as np
 
 from robotsim.config import ACTION_NAMES, SimConfig, obs_names
 from robotsim.controllers import BatchController, Controller, SingleFromBatch
-from robotsim.tasks import Failure, Task, get_task
+from robotsim.tasks import Failure, Task, get_task, progress
 from robotsim.world import SeedLike, controller_rng, generate_scenarios
 
 __all__ = ["EpisodeResult", "run_episode"]
@@ -243,7 +243,8 @@ def run_episode(
         failure = Failure.TOO_CLOSE
     success = failure == Failure.NONE
     n = min(survived, cfg.max_step - 1)
-    pay = 1.0 if success else 0.5 * n / (cfg.max_step - 1)
+    share = float(progress(max_disp, tk, cfg))
+    pay = 1.0 if success else 0.5 * n / (cfg.max_step - 1) * share
     return EpisodeResult(
         payoff=pay,
         success=success,

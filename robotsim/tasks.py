@@ -56,11 +56,32 @@ def get_task(task: str | Task) -> Task:
         raise ValueError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}") from None
 
 
-def payoff(steps_survived: np.ndarray, success: np.ndarray, config: SimConfig) -> np.ndarray:
-    """Episode payoff: 1.0 on success, else ``0.5 * n / (MAX_STEP - 1)`` (SPEC §4).
+def payoff(
+    steps_survived: np.ndarray,
+    success: np.ndarray,
+    config: SimConfig,
+    *,
+    progress: np.ndarray | float = 1.0,
+) -> np.ndarray:
+    """Episode payoff: 1.0 on success, else ``0.5 * n / (MAX_STEP - 1) * progress`` (SPEC §4).
 
-    ``n`` is capped at MAX_STEP - 1, so a failed episode never scores above 0.5 (a
-    robot that survives all steps but fails D9's distance test gets 0.5).
+    ``n`` is capped at MAX_STEP - 1, so a failed episode never scores above 0.5.
+    ``progress`` (1 by default, which is the dissertation's formula) is the share of
+    D9's minimum distance a failed episode reached; see :func:`progress`.
     """
     n = np.minimum(np.asarray(steps_survived, dtype=np.float64), config.max_step - 1)
-    return np.where(np.asarray(success, dtype=bool), 1.0, 0.5 * n / (config.max_step - 1))
+    failed = 0.5 * n / (config.max_step - 1) * np.asarray(progress, dtype=np.float64)
+    return np.where(np.asarray(success, dtype=bool), 1.0, failed)
+
+
+def progress(max_displacement: np.ndarray | float, task: Task, config: SimConfig) -> np.ndarray:
+    """Share of D9's minimum distance reached, in 0..1; 1 when the task or config ignores it.
+
+    With ``config.distance_shaping`` a robot that stops or circles near the start no
+    longer earns the best failing payoff (0.5) for surviving: its payoff shrinks with
+    the distance it never travelled (docs/fidelity.md).
+    """
+    disp = np.asarray(max_displacement, dtype=np.float64)
+    if not (task.needs_distance and config.distance_shaping) or config.min_distance <= 0:
+        return np.ones_like(disp)
+    return np.minimum(1.0, disp / config.min_distance)

@@ -14,6 +14,7 @@ from robotsim import (
     StopController,
     get_task,
     payoff,
+    progress,
     run_episodes,
 )
 
@@ -43,7 +44,16 @@ def test_unknown_task() -> None:
 def test_results_payoff_matches_formula() -> None:
     cfg = SimConfig()
     res = run_episodes("combined", RandomController(cfg), range(50), cfg)
-    np.testing.assert_array_equal(res.payoff, payoff(res.steps_survived, res.success, cfg))
+    share = progress(res.max_displacement, get_task("combined"), cfg)
+    np.testing.assert_array_equal(
+        res.payoff, payoff(res.steps_survived, res.success, cfg, progress=share)
+    )
+    assert ((share > 0) & (share <= 1)).all()
+    plain = SimConfig(distance_shaping=False)
+    res_plain = run_episodes("combined", RandomController(plain), range(50), plain)
+    np.testing.assert_array_equal(
+        res_plain.payoff, payoff(res_plain.steps_survived, res_plain.success, plain)
+    )
     assert (res.steps_survived[res.success] == cfg.max_step).all()
     assert (res.failure[res.success] == Failure.NONE).all()
 
@@ -56,6 +66,18 @@ def test_loophole_controllers_never_succeed(task: str, loophole: type) -> None:
     res = run_episodes(task, loophole(cfg), range(200), cfg)
     assert res.success.sum() == 0
     assert (res.payoff <= 0.5).all()
+
+
+def test_stopping_earns_less_than_moving_and_crashing() -> None:
+    """Distance shaping: surviving in place must not be the best way to fail (fidelity.md)."""
+    cfg = SimConfig()
+    stop = run_episodes("avoid", StopController(cfg), range(100), cfg)
+    assert stop.payoff.max() < 0.05
+    shaped = payoff(np.array([60]), np.array([False]), cfg, progress=np.array([1.0]))
+    assert shaped[0] == pytest.approx(0.5 * 60 / 99)
+    plain = SimConfig(distance_shaping=False)
+    stop_plain = run_episodes("avoid", StopController(plain), range(20), plain)
+    assert (stop_plain.payoff == 0.5).all()
 
 
 def test_stop_controller_survives_avoid_without_the_distance_rule() -> None:
