@@ -25,7 +25,7 @@ HELP = "evolve species from seed rule files (one Zeigler each) and their merged 
 
 #: Generations of the default, short experiment (a few minutes on 2 cores); the
 #: dissertation's NO_OF_GENERATION is 800 (``--generations 800``).
-DEFAULT_GENERATIONS = 200
+DEFAULT_GENERATIONS = 100
 DEFAULT_SEED = 1
 #: Format tag of the evolve command's configuration and checkpoint.
 CONFIG_VERSION = "zeigler-evolve/1"
@@ -54,6 +54,9 @@ def _non_negative(text: str) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from zeigler.config import ZeiglerConfig
+
+    base = ZeiglerConfig()
     parser.add_argument("files", nargs="*", metavar="FILE", help="seed rule files, one per species")
     parser.add_argument(
         "--generations",
@@ -61,13 +64,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"generations to run in all (default {DEFAULT_GENERATIONS}; the dissertation ran 800)",
     )
     parser.add_argument(
-        "--population", type=_positive, help="first master set size (default 1024, MAX_POPULATION)"
+        "--population",
+        type=_positive,
+        help=f"first master set size (default {base.max_population}, MAX_POPULATION)",
     )
     parser.add_argument(
-        "--problems", type=_positive, help="training problems per generation (default 30)"
+        "--problems",
+        type=_positive,
+        help=f"training problems per generation (default {base.problems})",
     )
     parser.add_argument(
-        "--retest", type=_non_negative, help="re-test problems of a new best-so-far (default 100)"
+        "--retest",
+        type=_non_negative,
+        help=f"re-test problems of a new best-so-far (default {base.retest_problems})",
     )
     parser.add_argument(
         "--seed", type=_non_negative, help=f"the run's seed (default {DEFAULT_SEED})"

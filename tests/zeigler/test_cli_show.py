@@ -1,0 +1,102 @@
+"""`zeigler show RUN`: summary of a run directory, best rules, bad input (issue 6)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from zeigler.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+SEEDS = [str(ROOT / "rules" / "avoid.rule"), str(ROOT / "rules" / "track.rule")]
+#: species names from the seed files' headers
+AVOID, TRACK = (
+    next(ln.split()[1] for ln in Path(p).read_text().splitlines() if ln.startswith("species "))
+    for p in SEEDS
+)
+TINY = ["--population", "50", "--problems", "3", "--retest", "3", "--generations", "2"]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("show") / "run"
+    assert main(["evolve", *SEEDS, *TINY, "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def snapshot(d: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
+
+
+def test_summary_and_best_rules(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    before = snapshot(run_dir)
+    assert main(["show", str(run_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "2 of 2 generations done" in out
+    assert "seed 1" in out and "population 50" in out
+    for name in ("avoid", "track", "collaboration"):
+        assert name in out and f"{name}.rule" in out
+    last = {}
+    for line in (run_dir / "history.jsonl").read_text().splitlines():
+        d = json.loads(line)
+        last[d["species"]] = d
+    assert f"{last[AVOID]['best_cr']:.1f}" in out
+    assert "\x1b" not in out  # not a terminal: no escape codes
+    assert snapshot(run_dir) == before  # show only reads
+
+
+def test_rules_format_prints_the_rule_language(
+    run_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["show", str(run_dir), "--format", "rules"]) == 0
+    out = capsys.readouterr().out
+    assert "if ((" in out and "strength" in out
+
+
+def test_a_run_without_a_generation_yet(
+    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    shutil.copy(run_dir / "config.json", fresh / "config.json")
+    assert main(["show", str(fresh)]) == 0
+    assert "0 of 2 generations done" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "case", ["missing", "not-a-run", "other-version", "broken-checkpoint", "half-written-config"]
+)
+def test_bad_run_directories_exit_2(
+    run_dir: Path, tmp_path: Path, case: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    target = tmp_path / case
+    if case == "not-a-run":
+        target.mkdir()
+    elif case == "other-version":
+        shutil.copytree(run_dir, target)
+        cfg = json.loads((target / "config.json").read_text())
+        cfg["config"]["version"] = "zeigler-evolve/0"
+        (target / "config.json").write_text(json.dumps(cfg))
+    elif case == "broken-checkpoint":
+        shutil.copytree(run_dir, target)
+        (target / "checkpoint.json").write_text('{"version": ')
+    elif case == "half-written-config":
+        shutil.copytree(run_dir, target)
+        cfg = target / "config.json"
+        cfg.write_text(cfg.read_text()[:200])
+    before = snapshot(target) if target.exists() else None
+    assert main(["show", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() and "Traceback" not in err
+    if before is not None:
+        assert snapshot(target) == before
+
+
+def test_unknown_option_exits_2(run_dir: Path) -> None:
+    with pytest.raises(SystemExit) as e:
+        main(["show", str(run_dir), "--bogus"])
+    assert e.value.code == 2

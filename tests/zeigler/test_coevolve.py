@@ -1,0 +1,333 @@
+"""The coevolution coordinator (SPEC §6) on the toy pursuit task, and the joint controller."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pytest
+
+from rulelang.ast import Action, Condition, Header, Rule, RuleSet, Setting
+from zeigler.coevolve import (
+    Coevolution,
+    CoevolutionConfig,
+    JointController,
+    held_out_seeds,
+    report_line,
+)
+from zeigler.config import ZeiglerConfig
+from zeigler.merge import Representative, Source
+from zeigler.species import COLLABORATION, SpeciesSpec
+from zeigler.task import PursuitTask
+
+
+def move_rule(lo: int, hi: int, move: int, strength: float = 0.5) -> Rule:
+    return Rule((Condition("offset", lo, hi),), (Action((Setting("move", move),)),), strength)
+
+
+def spec(name: str, rules: Sequence[Rule]) -> SpeciesSpec:
+    return SpeciesSpec(name, "pursuit", RuleSet(tuple(rules), Header(name, "pursuit")), "", name)
+
+
+class PursuitStates:
+    """A fake state collector: random pursuit states drawn from the problem seeds."""
+
+    def __init__(self) -> None:
+        self.calls: list[list[Representative]] = []
+
+    def collect(
+        self, representatives: Sequence[Representative], seeds: Sequence[np.random.SeedSequence]
+    ) -> list[dict[str, int]]:
+        self.calls.append(list(representatives))
+        out = []
+        for s in seeds:
+            rng = np.random.default_rng(s)
+            out += [
+                {"offset": int(rng.integers(-2, 3)), "noise": int(rng.integers(0, 4))}
+                for _ in range(5)
+            ]
+        return out
+
+
+CONFIG = ZeiglerConfig(
+    max_population=40, problem_space_size=6, p_best=4, p_random=4, problems=6, retest_problems=6
+)
+LEFT = spec("left", [move_rule(-2, -1, -1), move_rule(0, 0, 0, 0.2)])
+RIGHT = spec("right", [move_rule(1, 2, 1), move_rule(-2, 2, 0, 0.1)])
+
+
+def make(seed: int = 3, **coevo: object) -> tuple[Coevolution, PursuitStates]:
+    task = PursuitTask(max_step=10)
+    collector = PursuitStates()
+    co = Coevolution(
+        [LEFT, RIGHT],
+        {"pursuit": task, "combined": task},
+        CONFIG,
+        CoevolutionConfig(merge_problems=3, **coevo),  # type: ignore[arg-type]
+        seed,
+        collector,
+    )
+    return co, collector
+
+
+def test_first_generation_seeds_the_collaboration_with_provenance() -> None:
+    co, collector = make()
+    rep = co.step()
+    assert rep.generation == 1 and co.generation == 1
+    assert [n for n, _ in rep.species] == ["left", "right"]
+    assert rep.collaboration is not None and rep.merge is not None
+    assert len(collector.calls) == 1
+    assert co.collaboration is not None
+    # Every merged rule is in the collaboration's master set with the sources it came from,
+    # and each source is a rule id of that species' best-so-far set.
+    assert co.provenance
+    best = {n: set(z.history.entries[-1].rule_ids) for n, z in co.species.items()}
+    for rid, srcs in co.provenance.items():
+        assert rid in co.collaboration.master
+        assert co.collaboration.master.get(rid).origin == "seed"
+        for s in srcs:
+            assert s.key in best[s.species]
+
+
+def test_remerge_only_when_a_best_so_far_changed() -> None:
+    co, collector = make()
+    merges = 0
+    for _ in range(6):
+        rep = co.step()
+        changed = any(r.accepted for _, r in rep.species)
+        assert (rep.merge is not None) == (changed or rep.generation == 1)
+        merges += rep.merge is not None
+    assert len(collector.calls) == merges
+
+
+def test_remerge_reseeds_the_collaborations_next_problem_space() -> None:
+    co, collector = make(remerge="every")
+    co.step()
+    collab = co.collaboration
+    assert collab is not None
+    ran: list[list[Rule]] = []
+    step = collab.step
+
+    def spy() -> object:
+        ran.append([collab.master.get(i).rule for i in collab.space_ids])
+        return step()
+
+    collab.step = spy  # type: ignore[method-assign]
+    rep = co.step()
+    assert rep.merge is not None and len(collector.calls) == 2
+    merged = co.merged_set(2)  # the same representatives and merge problems again
+    assert [(r.conditions, r.actions, r.strength) for r in ran[0]] == [
+        (m.rule.conditions, m.rule.actions, m.rule.strength) for m in merged.rules
+    ]
+
+
+def test_reseed_sets_the_space_to_the_merged_rules() -> None:
+    co, _ = make()
+    co.step()
+    collab = co.collaboration
+    assert collab is not None
+    merged = co.merged_set()
+    existing = {
+        (collab.master.get(r).rule.conditions, collab.master.get(r).rule.actions): r
+        for r in co.provenance
+    }
+    new = co._reseed(collab, merged, existing)
+    space = [collab.master.get(i).rule for i in collab.space_ids]
+    assert [(r.conditions, r.actions, r.strength) for r in space] == [
+        (m.rule.conditions, m.rule.actions, m.rule.strength) for m in merged.rules
+    ]
+    assert new == sum(
+        1 for m in merged.rules if (m.rule.conditions, m.rule.actions) not in existing
+    )
+
+
+def test_strengths_follow_the_joint_order_or_the_credit() -> None:
+    joint, _ = make()
+    credit, _ = make(strengths="credit")
+    joint.step()
+    credit.step()
+    j, c = joint.merged_set(), credit.merged_set()
+    assert sorted(m.credit for m in j.rules) == sorted(m.credit for m in c.rules)
+    assert all(m.rule.strength == pytest.approx(m.credit) for m in c.rules)
+    n = len(j.rules)
+    assert [m.rule.strength for m in j.rules] == [round(1 - k / n, 4) for k in range(n)]
+
+
+def test_remerge_every_generation_injects_when_not_reseeding() -> None:
+    co, collector = make(remerge="every", reseed=False)
+    co.step()
+    assert co.collaboration is not None
+    before = set(co.collaboration.master.ids())
+    rep = co.step()
+    assert len(collector.calls) == 2 and rep.merge is not None
+    new = [e for e in co.collaboration.master if e.rule_id not in before and e.origin == "merge"]
+    assert len(new) == rep.merge.injected
+    # Injected rules ran (or will run) in the collaboration and carry provenance.
+    for e in new:
+        assert e.rule_id in co.provenance
+
+
+def test_feedback_moves_collaboration_credit_to_the_source_rules() -> None:
+    co, _ = make()
+    co.step()
+    collab = co.collaboration
+    assert collab is not None
+    rid, srcs = next(iter(co.provenance.items()))
+    # Credit 60 earned by one merged rule this generation; the others earned nothing.
+    before = {r: collab.master.get(r).credit for r in co.provenance}
+    collab.master.add_credit(rid, 60.0)
+    species_before = {
+        (s.species, s.key): co.species[s.species].master.get(s.key).credit for s in srcs
+    }
+    fed = co._feedback(before)
+    per_species = {s.species for s in srcs}
+    assert fed == pytest.approx(60.0 * len(per_species))
+    for s in srcs:
+        share = 60.0 / sum(1 for t in srcs if t.species == s.species)
+        got = co.species[s.species].master.get(s.key).credit - species_before[(s.species, s.key)]
+        assert got == pytest.approx(share)
+
+
+def test_feedback_weight_scales_and_zero_switches_it_off() -> None:
+    co, _ = make(feedback_weight=0.0)
+    co.step()
+    collab = co.collaboration
+    assert collab is not None
+    before = {r: collab.master.get(r).credit for r in co.provenance}
+    for r in co.provenance:
+        collab.master.add_credit(r, 10.0)
+    assert co._feedback(before) == 0.0
+
+
+def test_feedback_skips_rules_weeded_from_the_collaboration() -> None:
+    co, _ = make()
+    co.step()
+    collab = co.collaboration
+    assert collab is not None
+    rid = next(iter(co.provenance))
+    collab.master.remove([rid])
+    co._feedback({})
+    assert rid not in co.provenance
+
+
+def test_runs_are_reproducible_and_resume_exactly() -> None:
+    a, _ = make(seed=11)
+    b, _ = make(seed=11)
+    for _ in range(3):
+        a.step()
+        b.step()
+    assert a.state_dict() == b.state_dict()
+    task = PursuitTask(max_step=10)
+    c = Coevolution.from_state_dict(
+        a.state_dict(),
+        [LEFT, RIGHT],
+        {"pursuit": task, "combined": task},
+        CONFIG,
+        CoevolutionConfig(merge_problems=3),
+        11,
+        PursuitStates(),
+    )
+    ra, rc = a.step(), c.step()
+    assert report_line("x", ra.species[0][1]) == report_line("x", rc.species[0][1])
+    assert a.state_dict() == c.state_dict()
+
+
+def test_a_checkpoint_of_other_species_is_refused() -> None:
+    a, _ = make()
+    a.step()
+    task = PursuitTask(max_step=10)
+    other = spec("other", [move_rule(-2, 2, 0)])
+    with pytest.raises(Exception, match="species"):
+        Coevolution.from_state_dict(
+            a.state_dict(),
+            [LEFT, other],
+            {"pursuit": task, "combined": task},
+            CONFIG,
+            CoevolutionConfig(),
+            3,
+            PursuitStates(),
+        )
+
+
+def test_one_species_evolves_alone() -> None:
+    task = PursuitTask(max_step=10)
+    co = Coevolution([LEFT], {"pursuit": task}, CONFIG, CoevolutionConfig(), 5)
+    rep = co.step()
+    assert rep.collaboration is None and co.collaboration is None
+    assert co.state_dict()["collaboration"] is None
+
+
+def test_history_line_is_json_and_named() -> None:
+    co, _ = make()
+    rep = co.step()
+    assert rep.collaboration is not None
+    line = report_line(COLLABORATION, rep.collaboration, {"wall_s": 0.5})
+    assert line["species"] == COLLABORATION and line["generation"] == 1
+    assert isinstance(line["cr"], float) and line["wall_s"] == 0.5
+
+
+def test_held_out_seeds_differ_from_training_seeds() -> None:
+    held = {tuple(s.generate_state(2)) for s in held_out_seeds(3, 20)}
+    co, _ = make(seed=3)
+    train = set()
+    for z in co.species.values():
+        for g in range(1, 4):
+            train |= {tuple(s.generate_state(2)) for s in z.training_seeds(g)}
+            train |= {tuple(s.generate_state(2)) for s in z.retest_seeds(g)}
+    assert held and not held & train
+
+
+def test_joint_controller_performs_the_merged_action_and_records_states() -> None:
+    sensors = ("speed", "asonar_1")
+    avoid = Representative(
+        "avoid",
+        (
+            Rule(
+                (Condition("asonar_1", 0, 50),),
+                (Action((Setting("change_in_angle", 10), Setting("change_in_speed", -5))),),
+                0.9,
+            ),
+        ),
+        (4,),
+        0.7,
+    )
+    track = Representative(
+        "track",
+        (
+            Rule(
+                (Condition("speed", 0, 20),),
+                (Action((Setting("change_in_angle", -10), Setting("change_in_speed", -5))),),
+                0.5,
+            ),
+        ),
+        (2,),
+        0.4,
+    )
+    jc = JointController([avoid, track], sensors, record=True)
+    obs = np.array([[10, 30], [30, 30], [10, 100], [30, 100]])
+    act = jc.act(obs, np.array([True, True, True, False]))
+    # row 0: both fire, angle contradicts -> fitter avoid's +10, speed agrees -5
+    # row 1: only avoid; row 2: only track; row 3: inactive (ignored, not recorded)
+    assert act[:3].tolist() == [[-5, 10], [-5, 10], [-5, -10]]
+    assert jc.recorded_states() == [
+        {"speed": 10, "asonar_1": 30},
+        {"speed": 30, "asonar_1": 30},
+        {"speed": 10, "asonar_1": 100},
+    ]
+    assert Source("avoid", 4) < Source("track", 2)
+
+
+def test_fitness_in_the_merge_is_the_payoff_on_the_combined_task() -> None:
+    co, _ = make()
+    co.step()
+    task = co.tasks["combined"]
+    seeds = np.random.SeedSequence(3, spawn_key=(2, co.generation)).spawn(3)
+    want = max(
+        float(np.mean(task.evaluate(r.rules, r.rules, seeds).payoff)) for r in co.representatives()
+    )
+    assert co.merged_set().fitness == pytest.approx(want)
+    own, _ = make(fitness="own")
+    own.step()
+    assert own.merged_set().fitness == pytest.approx(
+        max(z.best_cr for z in own.species.values()) / 100
+    )

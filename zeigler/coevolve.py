@@ -1,0 +1,667 @@
+"""Cooperative coevolution: one Zeigler per species plus the collaboration (SPEC §6).
+
+Per generation (:meth:`Coevolution.step`):
+
+1. every species runs one Zeigler generation on its own task;
+2. **re-merge** — in the first generation, and whenever some species accepted a new
+   best-so-far set in this generation (or in every generation with
+   ``remerge="every"``), the representatives (best-so-far sets) act together on
+   ``merge_problems`` combined-task problems (:class:`JointController`: at each
+   step the merged action of the rules they fire is performed) and the visited
+   states are merged (:func:`zeigler.merge.merge_on_states`); a representative's
+   fitness in the merge is its mean payoff alone on the same problems
+   (``fitness="own"``: its best-so-far CR / 100). The first merge
+   seeds the collaboration's Zeigler instance (task ``combined``); a later merge
+   re-seeds it: the fresh merged set becomes its next problem space (rules it
+   already has are reused; ``reseed=False`` instead injects the new merged rules,
+   at most M, alongside the selected ones). Merged rules get strengths that make
+   the engine act as the representatives did together
+   (:func:`zeigler.merge.joint_order`; ``strengths="credit"``: strength = credit);
+3. the collaboration runs one generation on the combined task;
+4. **feedback** — for every collaboration rule that came from a merge, the
+   credit it earned in this generation (its C_ig, the change of its C_i) times
+   ``feedback_weight`` is added to the species rules it was merged from
+   (``Zeigler.feedback``), shared equally among that species' sources of the
+   rule. Rules the collaboration evolved by itself (crossover, mutation,
+   covering) have no provenance and feed nothing back.
+
+With one species there is no collaboration: the species evolves alone.
+
+All randomness comes from the run's seed through fixed ``SeedSequence`` spawn
+keys: species *i* ``(0, i)``, the collaboration ``(1,)``, the merge problems of
+generation *g* ``(2, g)``. Held-out evaluation (``zeigler run``) uses ``(9, …)``,
+so it never meets a training problem.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal, Protocol
+
+import numpy as np
+
+from rulelang.ast import Header, Rule, RuleSet
+from rulelang.errors import ZeiglerError
+from zeigler.config import ZeiglerConfig
+from zeigler.merge import (
+    MergedRule,
+    MergedSet,
+    Representative,
+    Source,
+    acting_rules,
+    fold_rules,
+    joint_order,
+    merge_on_states,
+    rule_key,
+)
+from zeigler.species import COLLABORATION, SpeciesSpec, representative
+from zeigler.task import Task
+
+if TYPE_CHECKING:
+    from zeigler.evolve import GenerationReport, Zeigler
+
+__all__ = [
+    "HELD_OUT_KEY",
+    "Coevolution",
+    "CoevolutionConfig",
+    "CoevolutionReport",
+    "JointController",
+    "MergeReport",
+    "RobotStateCollector",
+    "StateCollector",
+    "held_out_seeds",
+    "history_lines",
+    "report_line",
+    "rule_file_text",
+]
+
+SPECIES_KEY = 0
+COLLABORATION_KEY = 1
+MERGE_KEY = 2
+#: Spawn key of held-out evaluation problems (never used in training).
+HELD_OUT_KEY = 9
+
+Remerge = Literal["on-change", "every"]
+Strengths = Literal["joint", "credit"]
+Fitness = Literal["combined", "own"]
+
+
+def held_out_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
+    """``n`` problem seeds disjoint from every training seed of a run seeded with any value."""
+    return np.random.SeedSequence(seed, spawn_key=(HELD_OUT_KEY,)).spawn(n)
+
+
+@dataclass(frozen=True, slots=True)
+class CoevolutionConfig:
+    """Parameters of the coevolution itself (the species' are a :class:`ZeiglerConfig`).
+
+    Attributes:
+        merge_problems: combined-task episodes the representatives run together
+            to collect the states they are merged on.
+        feedback_weight: factor on the collaboration credit fed back to species rules.
+        remerge: ``"on-change"`` (when a species' best-so-far changed) or ``"every"``
+            generation.
+        strengths: ``"joint"`` — merged rules get strengths that make the engine act
+            as the representatives did together (:func:`zeigler.merge.joint_order`);
+            ``"credit"`` — a merged rule's strength is its merge credit.
+        reseed: a re-merge replaces the collaboration's next problem space by the
+            fresh merged set (``True``), or only injects the merged rules it does
+            not have yet, at most M, alongside the selected ones (``False``).
+        fitness: a representative's fitness in the merge (which species decides
+            contradicting settings, and the partial-merge credit): ``"combined"`` —
+            its mean payoff alone on the merge problems of the combined task, the
+            task the collaboration is for; ``"own"`` — its best-so-far CR / 100 on
+            its own task.
+    """
+
+    merge_problems: int = 10
+    feedback_weight: float = 1.0
+    remerge: Remerge = "on-change"
+    strengths: Strengths = "joint"
+    reseed: bool = True
+    fitness: Fitness = "combined"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.merge_problems, int) or self.merge_problems < 1:
+            raise ZeiglerError(
+                f"merge_problems must be a positive integer, not {self.merge_problems!r}"
+            )
+        if not isinstance(self.feedback_weight, int | float) or self.feedback_weight < 0:
+            raise ZeiglerError(f"feedback_weight must be >= 0, not {self.feedback_weight!r}")
+        if self.remerge not in ("on-change", "every"):
+            raise ZeiglerError(f"remerge must be 'on-change' or 'every', not {self.remerge!r}")
+        if self.strengths not in ("joint", "credit"):
+            raise ZeiglerError(f"strengths must be 'joint' or 'credit', not {self.strengths!r}")
+        if self.fitness not in ("combined", "own"):
+            raise ZeiglerError(f"fitness must be 'combined' or 'own', not {self.fitness!r}")
+        if not isinstance(self.reseed, bool):
+            raise ZeiglerError(f"reseed must be true or false, not {self.reseed!r}")
+
+    def to_json(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> CoevolutionConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ZeiglerError("unknown coevolution option(s): " + ", ".join(unknown))
+        return cls(**dict(d))
+
+
+class StateCollector(Protocol):
+    """Runs representatives together on combined-task problems and returns the states seen."""
+
+    def collect(
+        self, representatives: Sequence[Representative], seeds: Sequence[np.random.SeedSequence]
+    ) -> list[dict[str, int]]:
+        """Every state (sensor name -> reading) at which the joint controller acted."""
+        ...
+
+
+class JointController:
+    """A robot controller (``reset``/``act``) for several rule sets acting together.
+
+    At each step every rule set's firing rule is found (highest strength, ties by
+    order); the acting rule is their left-folded merge (:mod:`zeigler.merge`), and
+    its first action is performed (an action sequence is not continued over later
+    steps). Where no rule set fires the robot holds its course (no change).
+    With ``record=True`` every active observation row is kept in :attr:`states`.
+    """
+
+    def __init__(
+        self,
+        representatives: Sequence[Representative],
+        sensors: Sequence[str],
+        actions: Sequence[str] = ("change_in_speed", "change_in_angle"),
+        *,
+        record: bool = False,
+    ) -> None:
+        self.representatives = tuple(representatives)
+        self.sensors = tuple(sensors)
+        self.action_names = tuple(actions)
+        self.record = record
+        self.states: list[np.ndarray] = []
+        self.silent = 0
+        self._cache: dict[tuple[int, ...], np.ndarray | None] = {}
+
+    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
+        """Nothing to reset (the controller is stateless between steps)."""
+
+    def _action(self, idx: tuple[int, ...]) -> np.ndarray | None:
+        if idx not in self._cache:
+            merged = fold_rules(self.representatives, idx)
+            if merged is None:
+                self._cache[idx] = None
+            else:
+                first = merged.rule.actions[0].as_dict() if merged.rule.actions else {}
+                self._cache[idx] = np.array(
+                    [first.get(a, 0) for a in self.action_names], dtype=np.int64
+                )
+        return self._cache[idx]
+
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """The merged actions for a batch of observations (rows in sensor order)."""
+        obs = np.asarray(obs)
+        out = np.zeros((obs.shape[0], len(self.action_names)), dtype=np.int64)
+        rows = np.flatnonzero(np.asarray(active, dtype=bool))
+        if rows.size == 0:
+            return out
+        sub = obs[rows][:, : len(self.sensors)]
+        fired = np.stack(
+            [acting_rules(r.rules, sub, self.sensors) for r in self.representatives], axis=1
+        )
+        for k, row in enumerate(rows):
+            a = self._action(tuple(int(i) for i in fired[k]))
+            if a is None:
+                self.silent += 1
+            else:
+                out[row] = a
+        if self.record:
+            self.states.append(sub.copy())
+        return out
+
+    def recorded_states(self) -> list[dict[str, int]]:
+        """The recorded observation rows as sensor-name dicts, in the order seen."""
+        if not self.states:
+            return []
+        allrows = np.concatenate(self.states, axis=0)
+        return [dict(zip(self.sensors, (int(v) for v in row), strict=True)) for row in allrows]
+
+
+@dataclass(frozen=True, slots=True)
+class MergeReport:
+    """What a re-merge produced: merged rules by kind, states seen, rules injected."""
+
+    rules: int
+    states: int
+    silent: int
+    kinds: tuple[tuple[str, int], ...]
+    injected: int
+
+
+@dataclass(frozen=True, slots=True)
+class CoevolutionReport:
+    """One coevolution generation: each species' report, the collaboration's, merge, feedback."""
+
+    generation: int
+    species: tuple[tuple[str, GenerationReport], ...]
+    collaboration: GenerationReport | None
+    merge: MergeReport | None
+    feedback: float
+    wall_s: Mapping[str, float] = dataclasses.field(default_factory=dict)
+
+
+def report_line(
+    name: str, report: GenerationReport, extra: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """One history.jsonl line: the species name and every GenerationReport field as JSON."""
+    line: dict[str, Any] = {"species": name}
+    for f in dataclasses.fields(report):
+        line[f.name] = _jsonable(getattr(report, f.name))
+    if extra:
+        line.update(extra)
+    return line
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, tuple | list):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, Mapping):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    return v
+
+
+ZeiglerFactory = Callable[[str, RuleSet, Task, ZeiglerConfig, np.random.SeedSequence], "Zeigler"]
+ZeiglerLoader = Callable[[dict[str, Any], Task], "Zeigler"]
+
+
+def _default_factory() -> tuple[ZeiglerFactory, ZeiglerLoader]:
+    from zeigler.evolve import Zeigler
+
+    return Zeigler, Zeigler.from_state_dict
+
+
+class Coevolution:
+    """The coordinator: species Zeiglers, the collaboration Zeigler, merge and feedback.
+
+    Args:
+        species: the species, in command-line order (the merge folds in this order).
+        tasks: a Task per task name the species use, plus ``"combined"`` when there
+            is more than one species.
+        config: the Zeigler configuration every instance uses.
+        coevo: the coevolution's own parameters.
+        seed: the run's seed.
+        collector: runs representatives together (required with two or more species).
+    """
+
+    def __init__(
+        self,
+        species: Sequence[SpeciesSpec],
+        tasks: Mapping[str, Task],
+        config: ZeiglerConfig,
+        coevo: CoevolutionConfig,
+        seed: int,
+        collector: StateCollector | None = None,
+        *,
+        factory: tuple[ZeiglerFactory, ZeiglerLoader] | None = None,
+        _state: Mapping[str, Any] | None = None,
+    ) -> None:
+        if not species:
+            raise ZeiglerError("coevolution needs at least one species")
+        self.specs = tuple(species)
+        self.tasks = dict(tasks)
+        self.config = config
+        self.coevo = coevo
+        self.seed = int(seed)
+        self.collector = collector
+        self._make, self._load = factory or _default_factory()
+        if len(self.specs) > 1 and (collector is None or "combined" not in self.tasks):
+            raise ZeiglerError("several species need a combined task and a state collector")
+        self.species: dict[str, Zeigler] = {}
+        self.collaboration: Zeigler | None = None
+        #: collaboration master id -> the species rules it was merged from
+        self.provenance: dict[int, tuple[Source, ...]] = {}
+        self.generation = 0
+        if _state is None:
+            for i, s in enumerate(self.specs):
+                seq = np.random.SeedSequence(self.seed, spawn_key=(SPECIES_KEY, i))
+                self.species[s.name] = self._make(s.name, s.seed, self.tasks[s.task], config, seq)
+        else:
+            self._restore(_state)
+
+    # -- one generation
+
+    def step(self) -> CoevolutionReport:
+        """One generation of every species, then merge, collaboration and feedback."""
+        import time
+
+        wall: dict[str, float] = {}
+        reports: list[tuple[str, GenerationReport]] = []
+        for name, z in self.species.items():
+            t0 = time.perf_counter()
+            reports.append((name, z.step()))
+            wall[name] = time.perf_counter() - t0
+        self.generation += 1
+        if len(self.species) < 2:
+            return CoevolutionReport(self.generation, tuple(reports), None, None, 0.0, wall)
+        t0 = time.perf_counter()
+        changed = any(r.accepted for _, r in reports)
+        merge: MergeReport | None = None
+        if self.collaboration is None or changed or self.coevo.remerge == "every":
+            merge = self._remerge()
+        assert self.collaboration is not None
+        collab = self.collaboration
+        before = {
+            rid: collab.master.get(rid).credit for rid in self.provenance if rid in collab.master
+        }
+        creport = collab.step()
+        fed = self._feedback(before)
+        wall[COLLABORATION] = time.perf_counter() - t0
+        return CoevolutionReport(self.generation, tuple(reports), creport, merge, fed, wall)
+
+    def representatives(self) -> list[Representative]:
+        """The species' representatives, in species order."""
+        return [representative(name, z) for name, z in self.species.items()]
+
+    def merged_set(self, generation: int | None = None) -> MergedSet:
+        """Merge the current representatives on the states of one generation's merge problems."""
+        if self.collector is None:
+            raise ZeiglerError("merging needs a state collector")
+        g = self.generation if generation is None else generation
+        reps = self.representatives()
+        seeds = np.random.SeedSequence(self.seed, spawn_key=(MERGE_KEY, g)).spawn(
+            self.coevo.merge_problems
+        )
+        if self.coevo.fitness == "combined":
+            combined = self.tasks["combined"]
+            reps = [
+                dataclasses.replace(
+                    r, fitness=float(np.mean(combined.evaluate(r.rules, r.rules, seeds).payoff))
+                )
+                for r in reps
+            ]
+        states = self.collector.collect(reps, seeds)
+        merged = merge_on_states(reps, states)
+        if not merged.rules:
+            # Nobody fired anywhere: fall back to every representative rule as it is.
+            singles = tuple(
+                MergedRule(r, r.strength, "single", (Source(rep.species, k),))
+                for rep in reps
+                for r, k in zip(rep.rules, rep.keys, strict=True)
+            )
+            merged = MergedSet(singles, (0,) * len(singles), merged.silent, merged.fitness)
+        if self.coevo.strengths == "joint":
+            merged = joint_order(merged, reps)
+        return merged
+
+    def _remerge(self) -> MergeReport:
+        merged = self.merged_set()
+        kinds: dict[str, int] = {}
+        for m in merged.rules:
+            kinds[m.kind] = kinds.get(m.kind, 0) + 1
+        header = Header(COLLABORATION, "combined")
+        injected = 0
+        if self.collaboration is None:
+            seq = np.random.SeedSequence(self.seed, spawn_key=(COLLABORATION_KEY,))
+            self.collaboration = self._make(
+                COLLABORATION, merged.rule_set(header), self.tasks["combined"], self.config, seq
+            )
+            by_key = merged.provenance()
+            for e in self.collaboration.master:
+                srcs = by_key.get(rule_key(e.rule)) if e.origin == "seed" else None
+                if srcs is not None:
+                    self.provenance[e.rule_id] = srcs
+            injected = len(merged.rules)
+        else:
+            collab = self.collaboration
+            existing: dict[tuple[object, ...], int] = {}
+            for rid in self.provenance:
+                if rid in collab.master:
+                    existing.setdefault(rule_key(collab.master.get(rid).rule), rid)
+            if self.coevo.reseed:
+                injected = self._reseed(collab, merged, existing)
+            else:
+                fresh: list[MergedRule] = []
+                for m in merged.rules:
+                    known = existing.get(rule_key(m.rule))
+                    if known is None:
+                        fresh.append(m)
+                    else:
+                        both = set(self.provenance[known]) | set(m.sources)
+                        self.provenance[known] = tuple(sorted(both))
+                fresh = fresh[: self.config.problem_space_size]  # at most M new rules at once
+                ids = _inject(collab, [m.rule for m in fresh])
+                for rid, m in zip(ids, fresh, strict=True):
+                    self.provenance[rid] = m.sources
+                injected = len(fresh)
+        states = sum(merged.states) + merged.silent
+        return MergeReport(
+            len(merged.rules), states, merged.silent, tuple(sorted(kinds.items())), injected
+        )
+
+    def _reseed(
+        self, collab: Zeigler, merged: MergedSet, existing: Mapping[tuple[object, ...], int]
+    ) -> int:
+        """Make the fresh merged set the collaboration's next problem space; returns new rules.
+
+        A merged rule the collaboration already has (same conditions and actions,
+        still in its master set) is reused with the fresh strength and the union
+        of sources; the others are added to the master set (origin ``merge``).
+        """
+        ids: list[int] = []
+        new = 0
+        for m in merged.rules:
+            rid = existing.get(rule_key(m.rule))
+            if rid is None:
+                rid = collab.master.add(m.rule, collab.generation, origin="merge")
+                self.provenance[rid] = m.sources
+                new += 1
+            else:
+                collab.master.set_rule(rid, m.rule)
+                self.provenance[rid] = tuple(sorted(set(self.provenance[rid]) | set(m.sources)))
+            if rid not in ids:
+                ids.append(rid)
+        collab.space_ids = tuple(ids)
+        return new
+
+    def _feedback(self, before: Mapping[int, float]) -> float:
+        """Feed each provenance rule's credit of this generation back to its sources."""
+        assert self.collaboration is not None
+        collab = self.collaboration
+        per_species: dict[str, dict[int, float]] = {n: {} for n in self.species}
+        total = 0.0
+        for rid, srcs in list(self.provenance.items()):
+            if rid not in collab.master:
+                del self.provenance[rid]  # weeded from the collaboration
+                continue
+            delta = (
+                collab.master.get(rid).credit - before.get(rid, 0.0)
+            ) * self.coevo.feedback_weight
+            if delta == 0.0:
+                continue
+            counts: dict[str, int] = {}
+            for s in srcs:
+                counts[s.species] = counts.get(s.species, 0) + 1
+            for s in srcs:
+                if s.key < 0 or s.species not in per_species:
+                    continue
+                share = delta / counts[s.species]
+                acc = per_species[s.species]
+                acc[s.key] = acc.get(s.key, 0.0) + share
+                total += share
+        for name, credits in per_species.items():
+            if credits:
+                ids = sorted(credits)
+                self.species[name].feedback(ids, [credits[i] for i in ids])
+        return total
+
+    # -- persistence
+
+    def state_dict(self) -> dict[str, Any]:
+        """The complete JSON-able state (every Zeigler's state, provenance, generation)."""
+        return {
+            "generation": self.generation,
+            "species": {n: z.state_dict() for n, z in self.species.items()},
+            "collaboration": None
+            if self.collaboration is None
+            else self.collaboration.state_dict(),
+            "provenance": [
+                [rid, [[s.species, s.key] for s in srcs]]
+                for rid, srcs in sorted(self.provenance.items())
+            ],
+        }
+
+    @classmethod
+    def from_state_dict(
+        cls,
+        state: Mapping[str, Any],
+        species: Sequence[SpeciesSpec],
+        tasks: Mapping[str, Task],
+        config: ZeiglerConfig,
+        coevo: CoevolutionConfig,
+        seed: int,
+        collector: StateCollector | None = None,
+        *,
+        factory: tuple[ZeiglerFactory, ZeiglerLoader] | None = None,
+    ) -> Coevolution:
+        """Rebuild a coordinator from :meth:`state_dict` (a checkpoint)."""
+        return cls(species, tasks, config, coevo, seed, collector, factory=factory, _state=state)
+
+    def _restore(self, state: Mapping[str, Any]) -> None:
+        try:
+            self.generation = int(state["generation"])
+            saved = state["species"]
+            if sorted(saved) != sorted(s.name for s in self.specs):
+                raise ZeiglerError(
+                    "the checkpoint's species ("
+                    + ", ".join(sorted(saved))
+                    + ") are not the run's ("
+                    + ", ".join(s.name for s in self.specs)
+                    + ")"
+                )
+            for s in self.specs:
+                self.species[s.name] = self._load(saved[s.name], self.tasks[s.task])
+            if state.get("collaboration") is not None:
+                self.collaboration = self._load(state["collaboration"], self.tasks["combined"])
+            self.provenance = {
+                int(rid): tuple(Source(str(sp), int(k)) for sp, k in srcs)
+                for rid, srcs in state.get("provenance", [])
+            }
+        except (KeyError, TypeError, ValueError) as e:
+            raise ZeiglerError(f"the checkpoint is incomplete or damaged ({e!r})") from e
+
+
+def _inject(z: Zeigler, rules: Sequence[Rule]) -> tuple[int, ...]:
+    """Put new merged rules into a running Zeigler: its master set and its next problem space.
+
+    The rules run in the next generation alongside the selected ones, so they get
+    a rating and can be selected from then on (a rule that only sat in the master
+    set would have no rating, SPEC D6).
+    """
+    if not rules:
+        return ()
+    inject = getattr(z, "inject", None)
+    if callable(inject):
+        return tuple(int(i) for i in inject(list(rules), origin="merge"))
+    ids = tuple(z.master.add(r, z.generation, origin="merge") for r in rules)
+    z.space_ids = tuple(z.space_ids) + ids
+    return ids
+
+
+class RobotStateCollector:
+    """Collects merge states by running representatives together in the robot simulator.
+
+    Args:
+        sim_config: the simulator configuration (``robotsim.config.SimConfig``).
+        task: the task the joint episodes run (``combined``).
+    """
+
+    def __init__(self, sim_config: Any = None, task: str = "combined") -> None:
+        from robotsim.config import SimConfig, obs_names
+
+        self.sim_config = sim_config or SimConfig()
+        self.task = task
+        self.sensors = obs_names(self.sim_config)
+
+    def collect(
+        self, representatives: Sequence[Representative], seeds: Sequence[np.random.SeedSequence]
+    ) -> list[dict[str, int]]:
+        """Every state the joint controller acted in, episode by episode in lockstep order."""
+        from robotsim.batch import run_episodes
+
+        ctl = JointController(representatives, self.sensors, record=True)
+        run_episodes(self.task, ctl, list(seeds), self.sim_config)
+        return ctl.recorded_states()
+
+
+# -- run directory outputs -------------------------------------------------------------------
+
+
+def rule_file_text(
+    name: str,
+    z: Zeigler,
+    *,
+    provenance: Mapping[int, tuple[Source, ...]] | None = None,
+) -> str:
+    """A species' (or the collaboration's) best-so-far set in canonical rule language.
+
+    A comment block above says where it comes from; each rule carries its
+    master-set statistics (and, for the collaboration, the species rules it was
+    merged from) as comments.
+    """
+    from rulelang.printer import FileComments, format_rule_set
+
+    best = z.best
+    entry = z.history.best
+    ids: tuple[int, ...] = entry.rule_ids if entry is not None else ()
+    preamble = [
+        f"{name}: best-so-far rule set after generation {z.generation}",
+        f"best-so-far CR {z.best_cr:.2f} (re-tested)"
+        + (f", accepted in generation {entry.generation}" if entry is not None else ""),
+    ]
+    comments: dict[int, tuple[str, ...]] = {}
+    for i, rid in enumerate(ids[: len(best.rules)]):
+        lines: list[str] = []
+        if rid in z.master:
+            e = z.master.get(rid)
+            rating = "unrated" if e.rating is None else f"rating {e.rating:.2f}"
+            lines.append(
+                f"rule {rid} ({e.origin}, generation {e.created}): {rating}, "
+                f"selected {e.selected}, fired {e.fired}"
+            )
+        else:
+            lines.append(f"rule {rid}: weeded from the master set since")
+        if provenance and rid in provenance:
+            lines.append(
+                "merged from " + ", ".join(f"{s.species} rule {s.key}" for s in provenance[rid])
+            )
+        comments[i] = tuple(lines)
+    return format_rule_set(best, comments=FileComments(preamble=tuple(preamble), rules=comments))
+
+
+def history_lines(report: CoevolutionReport) -> list[dict[str, Any]]:
+    """The history.jsonl lines of one generation: each species, then the collaboration."""
+    out = [
+        report_line(name, r, {"wall_s": round(report.wall_s.get(name, 0.0), 4)})
+        for name, r in report.species
+    ]
+    if report.collaboration is not None:
+        extra: dict[str, Any] = {
+            "wall_s": round(report.wall_s.get(COLLABORATION, 0.0), 4),
+            "remerged": report.merge is not None,
+            "feedback": round(report.feedback, 6),
+        }
+        if report.merge is not None:
+            extra["merged_rules"] = report.merge.rules
+            extra["merge_states"] = report.merge.states
+            extra["merge_kinds"] = dict(report.merge.kinds)
+            extra["injected"] = report.merge.injected
+        out.append(report_line(COLLABORATION, report.collaboration, extra))
+    return out

@@ -1,0 +1,146 @@
+"""The configuration of one Zeigler adaptive system (SPEC §5, decisions D4-D8, D10)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, Literal
+
+from rulelang.errors import ZeiglerError
+
+__all__ = ["ZeiglerConfig"]
+
+Model = Literal["original", "modified"]
+NewRuleStrength = Literal["zero", "parent"]
+StrengthFrom = Literal["rating", "utility"]
+InitialSpace = Literal["random", "seed"]
+
+
+@dataclass(frozen=True, slots=True)
+class ZeiglerConfig:
+    """Parameters of one species' adaptive system.
+
+    Defaults were chosen by measured learning curves (docs/fidelity.md, D7/D8).
+
+    Attributes:
+        model: ``"original"`` (fixed problem set, and-combination, action
+            sequences) or ``"modified"`` (fresh problems each generation, one
+            action per rule), dissertation 3.2 / 3.3.
+        max_population: size of the first master set (MAX_POPULATION, SPEC §5).
+        problem_space_size: initial and maximum M, the size of the problem space
+            r_g selected from the master set (SPEC D8).
+        p_best: P, best mode takes the M+P best-rated rules, reduced to M.
+        p_random: P_c, experimental mode adds P_c random master rules.
+        mutation: probability that a generated rule has its action replaced (0.25).
+        crossover_pairs: pairs of r_g crossed each generation (two children each).
+        and_combination: probability that a crossed pair is also and-combined
+            (original model only).
+        weeding_period: W, weed every W generations.
+        weeding_k: K, the weeding bound is ``K / generation`` (SPEC D4/D6).
+        incubation: generations a new rule is spared from weeding (SPEC D6).
+        problems: training problems per generation (|P|).
+        retest_problems: fresh problems a candidate best-so-far is re-tested on (D10).
+        max_step: episode length the task is built with (MAX_STEP).
+        new_rule_strength: a new rule starts at strength 0 or its parent's (D7).
+        max_conditions: most conditions of a random first-population rule.
+        strength_from: what a rule's strength (conflict-resolution order) is the
+            normalised value of: its ``rating`` (SPEC D7) or its ``utility``,
+            credit per unit of utilization (docs/fidelity.md D7).
+        max_span: when > 0, a random rule's interval spans at most this many
+            further domain values (0: between two uniform values).
+        initial_space: the first problem space is the seed rules plus random
+            first-population rules up to M (``"random"``) or the seed rules alone
+            (``"seed"``; M then starts at the seed's size).
+    """
+
+    model: Model = "modified"
+    max_population: int = 1024
+    problem_space_size: int = 32
+    p_best: int = 8
+    p_random: int = 16
+    mutation: float = 0.25
+    crossover_pairs: int = 4
+    and_combination: float = 0.5
+    weeding_period: int = 1
+    weeding_k: float = 100.0
+    incubation: int = 5
+    problems: int = 60
+    retest_problems: int = 100
+    max_step: int = 100
+    new_rule_strength: NewRuleStrength = "parent"
+    max_conditions: int = 3
+    strength_from: StrengthFrom = "utility"
+    max_span: int = 0
+    initial_space: InitialSpace = "random"
+
+    def __post_init__(self) -> None:
+        if self.model not in ("original", "modified"):
+            raise ZeiglerError(f"model must be 'original' or 'modified', not {self.model!r}")
+        if self.strength_from not in ("rating", "utility"):
+            raise ZeiglerError(
+                f"strength_from must be 'rating' or 'utility', not {self.strength_from!r}"
+            )
+        if self.initial_space not in ("random", "seed"):
+            raise ZeiglerError(
+                f"initial_space must be 'random' or 'seed', not {self.initial_space!r}"
+            )
+        if self.new_rule_strength not in ("zero", "parent"):
+            raise ZeiglerError(
+                f"new_rule_strength must be 'zero' or 'parent', not {self.new_rule_strength!r}"
+            )
+        positive = ("max_population", "problem_space_size", "weeding_period", "problems")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ZeiglerError(f"{name} must be a positive integer, not {value!r}")
+        non_negative = (
+            "p_best",
+            "p_random",
+            "crossover_pairs",
+            "incubation",
+            "retest_problems",
+            "max_step",
+            "max_conditions",
+            "max_span",
+        )
+        for name in non_negative:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ZeiglerError(f"{name} must be a non-negative integer, not {value!r}")
+        for name in ("mutation", "and_combination"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or not 0.0 <= float(value) <= 1.0:
+                raise ZeiglerError(f"{name} must be a probability in 0..1, not {value!r}")
+        if self.problem_space_size > self.max_population:
+            raise ZeiglerError(
+                f"problem_space_size ({self.problem_space_size}) exceeds "
+                f"max_population ({self.max_population})"
+            )
+
+    def replace(self, **changes: Any) -> ZeiglerConfig:
+        """A copy with ``changes`` applied (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> dict[str, Any]:
+        """The configuration as a JSON-able dict (every field)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> ZeiglerConfig:
+        """Inverse of :meth:`to_json`; missing keys take defaults, unknown keys are errors."""
+        if not isinstance(d, dict):
+            raise ZeiglerError(f"configuration must be a JSON object, not {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ZeiglerError(
+                "unknown configuration key(s): "
+                + ", ".join(unknown)
+                + " (known: "
+                + ", ".join(sorted(known))
+                + ")"
+            )
+        try:
+            return cls(**d)
+        except TypeError as e:  # pragma: no cover - guarded by the key check
+            raise ZeiglerError(f"bad configuration: {e}") from e

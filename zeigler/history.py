@@ -1,0 +1,82 @@
+"""The rule history: every accepted best-so-far rule set with its performance (SPEC §5, D10)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from rulelang.ast import Rule
+from zeigler.master import rule_from_json, rule_to_json
+
+__all__ = ["HistoryEntry", "RuleHistory"]
+
+
+@dataclass(frozen=True, slots=True)
+class HistoryEntry:
+    """One best-so-far rule set.
+
+    Attributes:
+        generation: the generation it ran in.
+        cr: its training CR (mean C_p over the generation's problems).
+        rules: the rules with the strengths they actually ran with (SPEC D10).
+        retest_cr: its CR on the fresh re-test problems it was accepted on.
+        rule_ids: master ids of ``rules`` (same order).
+    """
+
+    generation: int
+    cr: float
+    rules: tuple[Rule, ...]
+    retest_cr: float
+    rule_ids: tuple[int, ...] = ()
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "generation": self.generation,
+            "cr": float(self.cr),
+            "retest_cr": float(self.retest_cr),
+            "rule_ids": list(self.rule_ids),
+            "rules": [rule_to_json(r) for r in self.rules],
+        }
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> HistoryEntry:
+        return cls(
+            int(d["generation"]),
+            float(d["cr"]),
+            tuple(rule_from_json(r) for r in d["rules"]),
+            float(d["retest_cr"]),
+            tuple(int(i) for i in d.get("rule_ids", ())),
+        )
+
+
+class RuleHistory:
+    """The list of best-so-far rule sets, oldest first."""
+
+    def __init__(self, entries: tuple[HistoryEntry, ...] = ()) -> None:
+        self._entries: list[HistoryEntry] = list(entries)
+
+    def append(self, entry: HistoryEntry) -> None:
+        self._entries.append(entry)
+
+    @property
+    def entries(self) -> tuple[HistoryEntry, ...]:
+        return tuple(self._entries)
+
+    @property
+    def best(self) -> HistoryEntry | None:
+        """The latest (= current best-so-far) entry."""
+        return self._entries[-1] if self._entries else None
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __iter__(self) -> Iterator[HistoryEntry]:
+        return iter(self._entries)
+
+    def to_json(self) -> list[dict[str, Any]]:
+        return [e.to_json() for e in self._entries]
+
+    @classmethod
+    def from_json(cls, d: list[dict[str, Any]]) -> RuleHistory:
+        return cls(tuple(HistoryEntry.from_json(x) for x in d))
