@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ import numpy as np
 from robotsim.batch import run_episodes
 from robotsim.config import SimConfig
 from robotsim.controllers import ReactiveController
+from rulelang.ast import Rule
 from rulelang.parser import parse_file
 from zeigler.config import ZeiglerConfig
 from zeigler.evolve import Zeigler
@@ -55,7 +57,7 @@ def main() -> None:
     cfg = ZeiglerConfig.from_json(json.loads(a.config))
     held = np.random.SeedSequence(HELD_OUT_ENTROPY).spawn(a.held_out)
 
-    def evaluate(rules: tuple | list) -> tuple[float, float]:  # type: ignore[type-arg]
+    def evaluate(rules: Sequence[Rule]) -> tuple[float, float]:
         ev = spec.evaluate(rules, seed.rules, held)
         assert ev.success is not None
         return float(ev.credit.mean()), float(ev.success.mean())

@@ -190,7 +190,7 @@ class BatchSim:
         idx = np.flatnonzero(self.active)
         t = self.t
         a = clip_actions(np.asarray(actions)[idx], c)
-        sp, hd, turn = apply_action(self.speed[idx], self.heading[idx], a, c)
+        sp, hd, turn = apply_action(self.speed[idx], self.heading[idx], a, c, clipped=True)
         self.heading[idx] = hd
         self.last_turn[idx] = turn
         if self.record:

@@ -26,14 +26,20 @@ def clip_actions(actions: np.ndarray, config: SimConfig) -> np.ndarray:
 
 
 def apply_action(
-    speed: np.ndarray, heading: np.ndarray, actions: np.ndarray, config: SimConfig
+    speed: np.ndarray,
+    heading: np.ndarray,
+    actions: np.ndarray,
+    config: SimConfig,
+    *,
+    clipped: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """New ``(speed, heading, turn)`` after clipped ``actions`` (SPEC §2).
 
     Speed stays in 0..MAX_SPEED; heading is wrapped to [0, 360); ``turn`` is the
-    change_in_angle actually applied (the ``last_turn`` sensor).
+    change_in_angle actually applied (the ``last_turn`` sensor). ``clipped=True``
+    says ``actions`` already went through :func:`clip_actions` (which is idempotent).
     """
-    a = clip_actions(actions, config)
+    a = np.asarray(actions) if clipped else clip_actions(actions, config)
     new_speed = np.clip(speed + a[:, 0], 0, config.max_speed).astype(np.int64)
     new_heading = np.mod(heading + a[:, 1], 360.0)
     return new_speed, new_heading, a[:, 1].copy()

@@ -70,17 +70,21 @@ def cast_rays(
     length = np.broadcast_to(np.asarray(max_len, dtype=float), (n,))
     ix = np.floor(x / c).astype(np.int64)
     iy = np.floor(y / c).astype(np.int64)
-    base = episode.astype(np.int64) * grid.plane + 1 + grid.stride
+    stride = grid.stride
+    cell = episode.astype(np.int64) * grid.plane + (1 + stride) + iy * stride + ix
     hit = np.full(n, np.inf)
-    start_occ = np.take(grid.flat, base + iy * grid.stride + ix, mode="clip")
-    hit[start_occ] = 0.0
-    live = ~start_occ
+    start_occ = grid.flat.take(cell, mode="clip")
     # The walk works on compacted copies of the rays still going. A ray parallel to an
     # axis gets a tiny positive component instead, so its crossing time there is inf.
-    orig = np.flatnonzero(live)
-    x, y, ix, iy, dx, dy, length, base = (v[live] for v in (x, y, ix, iy, dx, dy, length, base))
-    stride = grid.stride
-    cell = base + iy * stride + ix
+    if start_occ.any():
+        hit[start_occ] = 0.0
+        live = ~start_occ
+        orig = np.flatnonzero(live)
+        x, y, ix, iy, dx, dy, length, cell = (
+            v[live] for v in (x, y, ix, iy, dx, dy, length, cell)
+        )
+    else:
+        orig = np.arange(n)
     dx = np.where(dx == 0.0, _TINY, dx)
     dy = np.where(dy == 0.0, _TINY, dy)
     px = dx > 0
@@ -100,30 +104,38 @@ def cast_rays(
             np.where(py, c, -c),
         ]
     )
-    k = np.stack([orig, cell, np.where(px, 1, -1), np.where(py, stride, -stride)])
+    scx = np.where(px, 1, -1)
+    scy = np.where(py, stride, -stride)
+    k = np.stack([orig, cell, scy, scx - scy])
     n_alive = orig.size
+    flat = grid.flat
+    # The loop is numpy-call-bound at the usual batch sizes, so it makes few, cheap
+    # calls; ``b += s * mask`` adds s or 0, exactly as a masked add would.
     with np.errstate(over="ignore"):
         while n_alive:
             x, y, bx, by, dx, dy, length, sbx, sby = f
-            orig, cell, scx, scy = k
+            orig, cell, scy, dsc = k
             alive = np.ones(n_alive, dtype=bool)
+            found = np.full(n_alive, np.inf)
             while True:
                 tmx = (bx - x) / dx
                 tmy = (by - y) / dy
-                ux = tmx <= tmy
+                ux = tmx <= tmy  # ties step along x first
                 t = np.minimum(tmx, tmy)
-                np.add(bx, sbx, out=bx, where=ux)
-                np.add(by, sby, out=by, where=~ux)
-                cell += np.where(ux, scx, scy)
-                occ = np.take(grid.flat, cell, mode="clip")
-                within = t <= length
-                got = occ & within & alive
-                if got.any():
-                    hit[orig[got]] = t[got]
-                alive &= within & ~occ
+                bx += sbx * ux
+                by += sby * ~ux
+                cell += scy
+                cell += dsc * ux
+                # alive: still walking and within length; got: of those, now in an obstacle.
+                alive &= t <= length
+                got = flat.take(cell, mode="clip")
+                got &= alive
+                np.putmask(found, got, t)
+                alive ^= got
                 n_alive = int(np.count_nonzero(alive))
-                if n_alive < 0.6 * alive.size:
+                if n_alive < 0.25 * alive.size:
                     # Compact: keep working only on the rays still going.
+                    hit[orig] = found
                     f = f[:, alive]
                     k = k[:, alive]
                     break

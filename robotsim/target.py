@@ -84,12 +84,13 @@ def object_paths(
         return np.asarray(ok.reshape(angle.shape[0], angle.shape[1], fr.size).all(axis=2))
 
     def step_free(rr: np.ndarray, xs: np.ndarray, ys: np.ndarray, hs: np.ndarray) -> np.ndarray:
+        # The end point and the midpoint of the step, tested in one call.
         ha = hs * _DEG
-        nx, ny = xs + v * np.cos(ha), ys + v * np.sin(ha)
-        mx, my = xs + 0.5 * v * np.cos(ha), ys + 0.5 * v * np.sin(ha)
-        return np.asarray(
-            free_points(occupancy, rr, nx, ny, config) & free_points(occupancy, rr, mx, my, config)
-        )
+        ca, sa = np.cos(ha), np.sin(ha)
+        px = np.stack([xs + v * ca, xs + 0.5 * v * ca])
+        py = np.stack([ys + v * sa, ys + 0.5 * v * sa])
+        ok = free_points(occupancy, np.broadcast_to(rr, px.shape), px, py, config)
+        return np.asarray(ok[0] & ok[1])
 
     for t in range(t_max):
         rate = np.clip(
