@@ -18,7 +18,7 @@ from robotsim.batch import run_episodes
 from robotsim.config import SimConfig
 from robotsim.controllers import ReactiveController
 from rulelang.ast import Action, Condition, Rule, Setting
-from rulelang.parser import parse_file
+from rulelang.parser import parse, parse_file
 from zeigler.config import ZeiglerConfig
 from zeigler.controller import RuleController
 from zeigler.evolve import Zeigler
@@ -55,6 +55,11 @@ def test_robot_task_results_do_not_depend_on_the_executor() -> None:
     assert serial.new_rules == par.new_rules and serial.reintroduced == par.reintroduced
 
 
+def test_the_seed_file_parses() -> None:
+    seed = parse_file(ROOT / "rules" / "avoid.rule", RobotTask("avoid").schema)
+    assert seed.rules and seed.header.task == "avoid"
+
+
 def test_the_shaped_payoff_takes_standing_still_to_zero() -> None:
     seeds = np.random.SeedSequence(3).spawn(8)
     still = Rule(
@@ -73,6 +78,46 @@ def test_the_shaped_payoff_takes_standing_still_to_zero() -> None:
 
 HELD_OUT = 200
 
+#: The first version of rules/avoid.rule: a weak seed (held-out CR about 27, success
+#: about 9%) that leaves the evolution room to show learning. The current
+#: rules/avoid.rule is nearly as good as the reactive controller (docs/results.md).
+WEAK_SEED = """\
+species avoider
+task avoid
+
+if ((asonar_3 is [150 220])
+    (asonar_4 is [150 220])
+    (asonar_5 is [150 220]))
+then ((change_in_speed is [5]))
+strength 0.5
+
+if ((asonar_1 is [0 100]))
+then ((change_in_angle is [-10]))
+strength 0.5
+
+if ((asonar_2 is [0 100]))
+then ((change_in_angle is [-10]))
+strength 0.5
+
+if ((asonar_6 is [0 100]))
+then ((change_in_angle is [10]))
+strength 0.5
+
+if ((asonar_7 is [0 100]))
+then ((change_in_angle is [10]))
+strength 0.5
+
+if ((asonar_4 is [0 100])
+    (speed is [15 40]))
+then ((change_in_angle is [10]) (change_in_speed is [-5]))
+strength 0.6
+
+if ((asonar_4 is [0 100])
+    (speed is [0 10]))
+then ((change_in_angle is [10]))
+strength 0.6
+"""
+
 
 def held_out(task: RobotTask, rules: Sequence[Rule], r0: Sequence[Rule]) -> tuple[float, float]:
     """CR (SPEC payoff scale) and success rate on the held-out maps."""
@@ -86,7 +131,7 @@ def held_out(task: RobotTask, rules: Sequence[Rule], r0: Sequence[Rule]) -> tupl
 def test_avoid_learning_is_real() -> None:
     train = RobotTask("avoid")  # the simulator's distance-shaped payoff (its default)
     spec = RobotTask("avoid", sim_config=SimConfig(distance_shaping=False))
-    seed = parse_file(ROOT / "rules" / "avoid.rule", train.schema)
+    seed = parse(WEAK_SEED, file="weak_avoid.rule", schema=train.schema)
     z = Zeigler("avoider", seed, train, ZeiglerConfig(), np.random.SeedSequence(2026))
     first = z.step().best_cr
     for _ in range(49):
