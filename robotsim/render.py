@@ -17,7 +17,12 @@ from robotsim.batch import EpisodeResults, Trajectories
 from robotsim.config import SimConfig
 from robotsim.tasks import Failure
 
-__all__ = ["render_episode", "render_gif"]
+__all__ = ["RenderError", "render_episode", "render_gif"]
+
+
+class RenderError(RuntimeError):
+    """Raised when a picture cannot be drawn, e.g. matplotlib is not installed."""
+
 
 _FAILURE_LABEL = {
     Failure.NONE: "success",
@@ -28,7 +33,10 @@ _FAILURE_LABEL = {
 
 
 def _pyplot() -> Any:
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError as e:
+        raise RenderError("drawing pictures needs matplotlib: pip install 'zeigler[plot]'") from e
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -10,6 +10,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from robotsim.config import SimConfigError
+from robotsim.render import RenderError
 from rulelang.errors import ZeiglerError
 
 __all__ = ["main"]
@@ -53,6 +55,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ZeiglerError as e:
         print(e.format(), file=sys.stderr)
         return e.exit_code
+    except (SimConfigError, RenderError) as e:  # robotsim knows nothing of ZeiglerError
+        print(f"zeigler {args.command}: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

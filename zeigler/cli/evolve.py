@@ -12,7 +12,7 @@ import argparse
 import dataclasses
 import signal
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
@@ -286,6 +286,26 @@ def _sigint(stop: _Stop) -> Iterator[None]:
         signal.signal(signal.SIGINT, old)
 
 
+class _Curves:
+    """Draws curves.png; without matplotlib it says so once and the run goes on."""
+
+    def __init__(self, where: Callable[[], Path]) -> None:
+        self.where = where
+        self.unavailable = False
+
+    def draw(self, lines: list[dict[str, Any]]) -> None:
+        from zeigler.curves import plot_curves
+
+        if self.unavailable:
+            return
+        path = self.where()
+        try:
+            plot_curves(lines, path / "curves.png", title=str(path.name))
+        except ZeiglerError as e:
+            self.unavailable = True
+            print(f"warning: no curves.png: {e.message}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     from zeigler.coevolve import (
         Coevolution,
@@ -293,7 +313,6 @@ def run(args: argparse.Namespace) -> int:
         history_lines,
         rule_file_text,
     )
-    from zeigler.curves import plot_curves
     from zeigler.display import make_display
     from zeigler.parallel import make_executor
     from zeigler.robot_task import RobotTask
@@ -315,6 +334,7 @@ def run(args: argparse.Namespace) -> int:
         lines = list(ck.get("history_lines", []))
     task_names = {s.task for s in r.species} | ({"combined"} if len(r.species) > 1 else set())
     stop = _Stop()
+    curves = _Curves(lambda: rd.path)
     with make_executor(args.workers, args.scheduler) as pool:
         if not r.resumed:  # created only once the workers are there
             rd = RunDirectory.create(
@@ -357,12 +377,12 @@ def run(args: argparse.Namespace) -> int:
                         }
                     )
                     if co.generation % CURVES_EVERY == 0:
-                        plot_curves(lines, rd.path / "curves.png", title=str(rd.path.name))
+                        curves.draw(lines)
                     display.update(report)
             finally:
                 display.stop()
         if lines:
-            plot_curves(lines, rd.path / "curves.png", title=str(rd.path.name))
+            curves.draw(lines)
     out = sys.stdout
     if stop.requested and co.generation < r.generations:
         out.write(
