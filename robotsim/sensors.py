@@ -80,9 +80,7 @@ def cast_rays(
         hit[start_occ] = 0.0
         live = ~start_occ
         orig = np.flatnonzero(live)
-        x, y, ix, iy, dx, dy, length, cell = (
-            v[live] for v in (x, y, ix, iy, dx, dy, length, cell)
-        )
+        x, y, ix, iy, dx, dy, length, cell = (v[live] for v in (x, y, ix, iy, dx, dy, length, cell))
     else:
         orig = np.arange(n)
     dx = np.where(dx == 0.0, _TINY, dx)

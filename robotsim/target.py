@@ -79,8 +79,8 @@ def object_paths(
         a = angle * _DEG
         ca = (np.cos(a)[:, :, None] * fr * look).reshape(sel.size, -1)
         sa = (np.sin(a)[:, :, None] * fr * look).reshape(sel.size, -1)
-        rr = np.broadcast_to(sel[:, None], ca.shape)
-        ok = free_points(occupancy, rr, x[sel, None] + ca, y[sel, None] + sa, config)
+        # sel[:, None] broadcasts against the points inside free_points.
+        ok = free_points(occupancy, sel[:, None], x[sel, None] + ca, y[sel, None] + sa, config)
         return np.asarray(ok.reshape(angle.shape[0], angle.shape[1], fr.size).all(axis=2))
 
     def step_free(rr: np.ndarray, xs: np.ndarray, ys: np.ndarray, hs: np.ndarray) -> np.ndarray:
@@ -89,13 +89,18 @@ def object_paths(
         ca, sa = np.cos(ha), np.sin(ha)
         px = np.stack([xs + v * ca, xs + 0.5 * v * ca])
         py = np.stack([ys + v * sa, ys + 0.5 * v * sa])
-        ok = free_points(occupancy, np.broadcast_to(rr, px.shape), px, py, config)
+        ok = free_points(occupancy, rr, px, py, config)  # rr broadcasts against the points
         return np.asarray(ok[0] & ok[1])
 
+    n_side = probes.size - 1
+    side_order = (np.arange(n_side), _swap_pairs(n_side))
     for t in range(t_max):
-        rate = np.clip(
-            config.object_turn_persistence * rate + config.object_turn_sd * turn_noise[:, t],
-            -mt,
+        # np.clip's bounds, without its per-call overhead (no NaN here).
+        rate = np.minimum(
+            np.maximum(
+                config.object_turn_persistence * rate + config.object_turn_sd * turn_noise[:, t],
+                -mt,
+            ),
             mt,
         )
         # Look ahead along a fan of directions; if the way ahead is blocked, turn as
@@ -105,11 +110,11 @@ def object_paths(
         if stuck.size:
             free = probe_free(stuck, h[stuck, None] + probes[None, 1:])
             left_first = side_u[stuck, t] < 0.5
-            n_side = probes.size - 1
-            order = np.where(left_first[:, None], np.arange(n_side), _swap_pairs(n_side))
-            free_ordered = np.take_along_axis(free, order, axis=1)
-            pick = np.take_along_axis(order, np.argmax(free_ordered, axis=1)[:, None], axis=1)
-            side = np.sign(probes[1 + pick[:, 0]])
+            order = np.where(left_first[:, None], *side_order)
+            ar = np.arange(stuck.size)
+            free_ordered = free[ar[:, None], order]
+            pick = order[ar, np.argmax(free_ordered, axis=1)]
+            side = np.sign(probes[1 + pick])
             side = np.where(free_ordered.any(axis=1), side, np.where(left_first, 1.0, -1.0))
             rate[stuck] = side * mt
         # The next step: the chosen heading if free, else the nearest free fallback heading.
@@ -120,8 +125,7 @@ def object_paths(
         blocked = np.flatnonzero(~ok)
         if blocked.size:
             cand = new_h[blocked, None] + fallback[None, 1:]
-            rr = np.broadcast_to(blocked[:, None], cand.shape)
-            okb = step_free(rr, x[blocked, None], y[blocked, None], cand)
+            okb = step_free(blocked[:, None], x[blocked, None], y[blocked, None], cand)
             any_ok[blocked] = okb.any(axis=1)
             first[blocked] = 1 + np.argmax(okb, axis=1)
             new_h[blocked] = np.where(
