@@ -46,8 +46,14 @@ def _file_mode() -> int:
 _FILE_MODE = _file_mode()
 
 
-def dumps(obj: Any) -> str:
-    """Canonical JSON text: sorted keys, no NaN, two-space indent, trailing newline."""
+def dumps(obj: Any, *, compact: bool = False) -> str:
+    """Canonical JSON text: sorted keys, no NaN, trailing newline; two-space indent unless compact.
+
+    ``compact`` is for the checkpoint, rewritten every generation: indentation forces
+    Python's pure-Python encoder, measured 7× slower on a 2.7 MB checkpoint (docs/scaling.md).
+    """
+    if compact:
+        return json.dumps(obj, sort_keys=True, allow_nan=False, separators=(",", ":")) + "\n"
     return json.dumps(obj, sort_keys=True, indent=2, allow_nan=False) + "\n"
 
 
@@ -68,9 +74,9 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
         raise
 
 
-def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
+def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, compact: bool = False) -> None:
     """Write ``obj`` as canonical JSON (:func:`dumps`) atomically."""
-    atomic_write_text(path, dumps(obj))
+    atomic_write_text(path, dumps(obj, compact=compact))
 
 
 def read_json(path: str | os.PathLike[str]) -> Any:
@@ -150,7 +156,7 @@ class RunDirectory:
     def save_checkpoint(self, state: dict[str, Any]) -> None:
         """Write the complete state atomically; ``state["history_lines"]``, if present, is
         also written out as ``history.jsonl`` (after the checkpoint)."""
-        atomic_write_json(self.checkpoint_file, state)
+        atomic_write_json(self.checkpoint_file, state, compact=True)
         lines = state.get("history_lines")
         if lines is not None:
             self._write_history(lines)

@@ -60,7 +60,7 @@ def test_checkpoint_writes_history_lines_and_repairs_them(tmp_path: Path) -> Non
     rd.history_file.write_text('{"generation": 1}\n{"generation": 2}\n{"generation": 3}\n')
     rd.load_checkpoint()
     assert rd.read_history() == state["history_lines"]
-    assert rd.checkpoint_file.read_text() == dumps(state)
+    assert rd.checkpoint_file.read_text() == dumps(state, compact=True)
 
 
 def test_append_history_and_rule_files(tmp_path: Path) -> None:
