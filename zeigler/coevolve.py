@@ -71,6 +71,7 @@ __all__ = [
     "MergeReport",
     "RobotStateCollector",
     "StateCollector",
+    "fallback_rules",
     "held_out_seeds",
     "history_lines",
     "report_line",
@@ -114,6 +115,13 @@ class CoevolutionConfig:
             its mean payoff alone on the merge problems of the combined task, the
             task the collaboration is for; ``"own"`` — its best-so-far CR / 100 on
             its own task.
+        collaboration_scale: the collaboration's M, P and P_c are the species'
+            (``ZeiglerConfig.problem_space_size``, ``p_best``, ``p_random``) times
+            this factor, rounded, M capped at the population; ``1.0`` gives it the
+            species' configuration. The merged set is two to three times the size
+            of a representative; with the species' M its own selection keeps a
+            third of it and its best-so-far stalls after the first merges (held-out
+            measurements in docs/results.md, Coevolution).
     """
 
     merge_problems: int = 10
@@ -122,6 +130,7 @@ class CoevolutionConfig:
     strengths: Strengths = "joint"
     reseed: bool = True
     fitness: Fitness = "combined"
+    collaboration_scale: float = 3.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.merge_problems, int) or self.merge_problems < 1:
@@ -136,6 +145,9 @@ class CoevolutionConfig:
             raise ZeiglerError(f"strengths must be 'joint' or 'credit', not {self.strengths!r}")
         if self.fitness not in ("combined", "own"):
             raise ZeiglerError(f"fitness must be 'combined' or 'own', not {self.fitness!r}")
+        scale = self.collaboration_scale
+        if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
+            raise ZeiglerError(f"collaboration_scale must be > 0, not {scale!r}")
         if not isinstance(self.reseed, bool):
             raise ZeiglerError(f"reseed must be true or false, not {self.reseed!r}")
 
@@ -366,6 +378,19 @@ class Coevolution:
         wall[COLLABORATION] = time.perf_counter() - t0
         return CoevolutionReport(self.generation, tuple(reports), creport, merge, fed, wall)
 
+    def collaboration_config(self) -> ZeiglerConfig:
+        """The collaboration's configuration: M, P, P_c scaled (``collaboration_scale``)."""
+        scale = float(self.coevo.collaboration_scale)
+        if scale == 1.0:
+            return self.config
+        c = self.config
+        m = min(max(1, round(c.problem_space_size * scale)), c.max_population)
+        return c.replace(
+            problem_space_size=m,
+            p_best=round(c.p_best * scale),
+            p_random=round(c.p_random * scale),
+        )
+
     def representatives(self) -> list[Representative]:
         """The species' representatives, in species order."""
         return [representative(name, z) for name, z in self.species.items()]
@@ -411,7 +436,11 @@ class Coevolution:
         if self.collaboration is None:
             seq = np.random.SeedSequence(self.seed, spawn_key=(COLLABORATION_KEY,))
             self.collaboration = self._make(
-                COLLABORATION, merged.rule_set(header), self.tasks["combined"], self.config, seq
+                COLLABORATION,
+                merged.rule_set(header),
+                self.tasks["combined"],
+                self.collaboration_config(),
+                seq,
             )
             by_key = merged.provenance()
             for e in self.collaboration.master:
@@ -604,17 +633,43 @@ class RobotStateCollector:
 # -- run directory outputs -------------------------------------------------------------------
 
 
+def fallback_rules(best: Sequence[Rule], r0: Sequence[Rule]) -> tuple[Rule, ...]:
+    """R0 as rules to append to ``best`` so the file alone acts as ``best`` did with R0.
+
+    In training a frozen state runs the subtask with R0 before covering (SPEC §3);
+    ``zeigler run`` evaluates a file with R0 = the file itself, so a set that
+    relied on R0 would cover with random actions instead. Appended at strength 0
+    after every rule of ``best`` (strengths are >= 0 and ties go to the earlier
+    rule), in R0's own firing order, the R0 rules fire exactly when no rule of
+    ``best`` matches, and the one R0's conflict resolution would pick. Rules of
+    R0 that ``best`` already has (same conditions and actions) are left out.
+    """
+    have = {rule_key(r) for r in best}
+    order = sorted(range(len(r0)), key=lambda i: -r0[i].strength)  # stable: ties by index
+    out: list[Rule] = []
+    for i in order:
+        k = rule_key(r0[i])
+        if k not in have:
+            have.add(k)
+            out.append(r0[i].with_strength(0.0))
+    return tuple(out)
+
+
 def rule_file_text(
     name: str,
     z: Zeigler,
     *,
     provenance: Mapping[int, tuple[Source, ...]] | None = None,
+    fallback: bool | None = None,
 ) -> str:
     """A species' (or the collaboration's) best-so-far set in canonical rule language.
 
     A comment block above says where it comes from; each rule carries its
     master-set statistics (and, for the collaboration, the species rules it was
-    merged from) as comments.
+    merged from) as comments. With ``fallback`` (default: for the collaboration
+    only) the instance's R0 follows the set as strength-0 rules
+    (:func:`fallback_rules`), so the file alone acts on held-out maps as the set
+    did in training, where frozen states fell back to R0.
     """
     from rulelang.printer import FileComments, format_rule_set
 
@@ -626,6 +681,9 @@ def rule_file_text(
         f"best-so-far CR {z.best_cr:.2f} (re-tested)"
         + (f", accepted in generation {entry.generation}" if entry is not None else ""),
     ]
+    if fallback is None:
+        fallback = name == COLLABORATION
+    extra = fallback_rules(best.rules, z.r0) if fallback and best.rules else ()
     comments: dict[int, tuple[str, ...]] = {}
     for i, rid in enumerate(ids[: len(best.rules)]):
         lines: list[str] = []
@@ -643,6 +701,14 @@ def rule_file_text(
                 "merged from " + ", ".join(f"{s.species} rule {s.key}" for s in provenance[rid])
             )
         comments[i] = tuple(lines)
+    if extra:
+        n = len(best.rules)
+        preamble.append(
+            f"rules {n + 1}-{n + len(extra)}: the R0 it ran with, as strength-0 fallback "
+            "(they fire only where no rule above matches, as R0 did in training)"
+        )
+        comments[n] = ("fallback: R0 (the frozen-state subtask's rule set in training)",)
+        best = best.with_rules(best.rules + extra)
     return format_rule_set(best, comments=FileComments(preamble=tuple(preamble), rules=comments))
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from rulelang.ast import Action, Condition, Header, Rule, RuleSet, Setting
+from rulelang.errors import ZeiglerError
 from zeigler.coevolve import (
     Coevolution,
     CoevolutionConfig,
@@ -331,3 +332,76 @@ def test_fitness_in_the_merge_is_the_payoff_on_the_combined_task() -> None:
     assert own.merged_set().fitness == pytest.approx(
         max(z.best_cr for z in own.species.values()) / 100
     )
+
+
+def test_fallback_rules_act_as_r0_did_in_frozen_states() -> None:
+    from rulelang.engine import Engine
+    from zeigler.coevolve import fallback_rules
+    from zeigler.task import pursuit_schema
+
+    schema = pursuit_schema()
+    rng = np.random.default_rng(5)
+
+    def some_rules(n: int) -> list[Rule]:
+        out = []
+        for _ in range(n):
+            lo = int(rng.integers(-2, 3))
+            hi = int(rng.integers(lo, 3))
+            out.append(move_rule(lo, hi, int(rng.integers(-1, 2)), float(rng.integers(0, 3)) / 2))
+        return out
+
+    for _ in range(30):
+        r0 = some_rules(5)
+        best = [*some_rules(2), r0[0].with_strength(0.7)]
+        fb = fallback_rules(best, r0)
+        assert all(r.strength == 0.0 for r in fb)
+        assert len(fb) == len(
+            {(r.conditions, r.actions) for r in r0} - {(r.conditions, r.actions) for r in best}
+        )
+        trained = Engine(best, schema, r0=r0)
+        alone = Engine([*best, *fb], schema, r0=[*best, *fb])
+        for offset in range(-2, 3):
+            state = {"offset": offset, "noise": 0}
+            a, b = trained.decide(state, rng), alone.decide(state, rng)
+            if a.source != "cover":  # where R0 is frozen too both cover at random
+                assert a.action == b.action
+
+
+def test_the_collaboration_file_carries_its_r0_as_fallback() -> None:
+    from rulelang.parser import parse
+    from zeigler.coevolve import fallback_rules, rule_file_text
+
+    co, _ = make(collaboration_scale=1.0)
+    co.step()
+    assert co.collaboration is not None
+    z = co.collaboration
+    while not fallback_rules(z.best.rules, z.r0) and co.generation < 30:
+        co.step()  # until the best-so-far lost some of R0's rules
+    schema = PursuitTask().schema
+    plain = parse(rule_file_text(COLLABORATION, z, fallback=False), schema=schema)
+    text = rule_file_text(COLLABORATION, z)
+    full = parse(text, schema=schema)
+    assert plain.rules == z.best.rules
+    assert full.rules[: len(plain.rules)] == plain.rules
+    extra = full.rules[len(plain.rules) :]
+    assert extra and all(r.strength == 0.0 for r in extra)
+    assert "fallback" in text
+    species = co.species["left"]
+    assert parse(rule_file_text("left", species), schema=schema).rules == species.best.rules
+
+
+def test_the_collaboration_gets_a_scaled_problem_space() -> None:
+    co, _ = make(collaboration_scale=2.0)
+    co.step()
+    assert co.collaboration is not None
+    c = co.collaboration.config
+    assert (c.problem_space_size, c.p_best, c.p_random) == (12, 8, 8)
+    assert all(z.config == CONFIG for z in co.species.values())
+    same, _ = make(collaboration_scale=1.0)
+    same.step()
+    assert same.collaboration is not None and same.collaboration.config == CONFIG
+    huge, _ = make(collaboration_scale=100.0)  # M is capped at the population
+    assert huge.collaboration_config().problem_space_size == CONFIG.max_population
+    for bad in (0, -1.0, True):
+        with pytest.raises(ZeiglerError):
+            CoevolutionConfig(collaboration_scale=bad)
