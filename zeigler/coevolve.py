@@ -11,7 +11,9 @@ Per generation (:meth:`Coevolution.step`):
    states are merged (:func:`zeigler.merge.merge_on_states`); a representative's
    fitness in the merge is its mean payoff alone on the same problems
    (``fitness="own"``: its best-so-far CR / 100). The first merge
-   seeds the collaboration's Zeigler instance (task ``combined``); a later merge
+   seeds the collaboration's Zeigler instance (task ``combined``; its M, P and P_c
+   are the species' times ``collaboration_scale``, a merged set being several
+   representatives' worth of rules); a later merge
    re-seeds it: the fresh merged set becomes its next problem space (rules it
    already has are reused; ``reseed=False`` instead injects the new merged rules,
    at most M, alongside the selected ones). Merged rules get strengths that make
