@@ -20,6 +20,7 @@ from types import FrameType
 from typing import Any
 
 from rulelang.errors import ZeiglerError
+from zeigler.cli._args import non_negative, positive
 
 HELP = "evolve species from seed rule files (one Zeigler each) and their merged collaboration"
 
@@ -33,26 +34,6 @@ CHECKPOINT_VERSION = "zeigler-evolve-checkpoint/1"
 CURVES_EVERY = 10
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {value}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from zeigler.config import ZeiglerConfig
 
@@ -60,29 +41,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("files", nargs="*", metavar="FILE", help="seed rule files, one per species")
     parser.add_argument(
         "--generations",
-        type=_positive,
+        type=positive,
         help=f"generations to run in all (default {DEFAULT_GENERATIONS}; the dissertation ran 800)",
     )
     parser.add_argument(
         "--population",
-        type=_positive,
+        type=positive,
         help=f"first master set size (default {base.max_population}, MAX_POPULATION)",
     )
     parser.add_argument(
         "--problems",
-        type=_positive,
+        type=positive,
         help=f"training problems per generation (default {base.problems})",
     )
     parser.add_argument(
         "--retest",
-        type=_non_negative,
+        type=non_negative,
         help=f"re-test problems of a new best-so-far (default {base.retest_problems})",
     )
     parser.add_argument(
-        "--seed", type=_non_negative, help=f"the run's seed (default {DEFAULT_SEED})"
+        "--seed", type=non_negative, help=f"the run's seed (default {DEFAULT_SEED})"
     )
     parser.add_argument(
-        "--workers", type=_positive, default=1, help="local worker processes (default 1)"
+        "--workers", type=positive, default=1, help="local worker processes (default 1)"
     )
     parser.add_argument(
         "--scheduler", metavar="ADDR|local", help="a dask scheduler address, or 'local'"

@@ -20,31 +20,12 @@ from typing import Any
 
 from rulelang.ast import RuleSet
 from rulelang.errors import ZeiglerError
+from zeigler.cli._args import non_negative, positive
 
 HELP = "run rule files (or a baseline) on held-out maps: success rate with a 95% interval"
 
 DEFAULT_MAPS = 200
 DEFAULT_SEED = 1
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {value}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -58,12 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--maps",
-        type=_positive,
+        type=positive,
         default=DEFAULT_MAPS,
         help=f"held-out maps (default {DEFAULT_MAPS})",
     )
     parser.add_argument(
-        "--seed", type=_non_negative, default=DEFAULT_SEED, help="seed of the held-out maps"
+        "--seed", type=non_negative, default=DEFAULT_SEED, help="seed of the held-out maps"
     )
     parser.add_argument(
         "--density", type=float, help="obstacle density (default: the simulator's calibrated one)"
