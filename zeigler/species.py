@@ -56,9 +56,9 @@ def parse_species(text: str, source: str, schema: Schema) -> SpeciesSpec:
         ZeiglerError: the text is not a valid rule file, or its header names no
             known task or an unusable species name.
     """
-    from rulelang.parser import parse
+    from rulelang.loading import parse_source
 
-    rules = parse(text, file=source, schema=schema)
+    rules = parse_source(text, file=source, schema=schema)
     name = rules.header.species or Path(source).stem
     if not _NAME.match(name):
         raise ZeiglerError(
@@ -87,16 +87,11 @@ def load_species(paths: Sequence[str | Path], schema: Schema) -> tuple[SpeciesSp
         ZeiglerError: a file is missing or unreadable, invalid, or two files
             define the same species.
     """
+    from rulelang.parser import read_text
+
     out: list[SpeciesSpec] = []
     for p in paths:
-        path = Path(p)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ZeiglerError(f"{path}: no such file") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise ZeiglerError(f"{path}: cannot read: {e}") from None
-        out.append(parse_species(text, str(path), schema))
+        out.append(parse_species(read_text(p), str(p), schema))
     seen: dict[str, str] = {}
     for s in out:
         if s.name in seen:

@@ -126,3 +126,16 @@ def test_unknown_task_is_an_argument_error() -> None:
     with pytest.raises(SystemExit) as e:
         main(["run", SEEDS[0], "--task", "dance"])
     assert e.value.code == 2
+
+
+def test_a_table_file_runs_like_the_same_rules_in_the_rule_language(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`.table` files (dissertation 4.4.1) are read as tables by `zeigler run` too."""
+    table = ROOT / "examples" / "generation_789.table"
+    assert main(["convert", str(table), "--to", "rule", "-o", str(tmp_path / "g789.rule")]) == 0
+    capsys.readouterr()
+    as_table = run_json(capsys, str(table), "--task", "avoid", "--maps", "20")
+    as_rules = run_json(capsys, str(tmp_path / "g789.rule"), "--task", "avoid", "--maps", "20")
+    assert as_table["success_rate"] == as_rules["success_rate"]
+    assert as_table["mean_payoff"] == as_rules["mean_payoff"]

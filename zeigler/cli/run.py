@@ -87,18 +87,12 @@ def _resolve(path: Path) -> Path:
 
 def load_rule_files(paths: list[str], schema: Any) -> list[tuple[str, RuleSet]]:
     """Read and parse rule files (run directories resolved); errors say which file."""
-    from rulelang.parser import parse
+    from rulelang.loading import load_rule_file
 
     out = []
     for p in paths:
         path = _resolve(Path(p))
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ZeiglerError(f"{path}: no such file") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise ZeiglerError(f"{path}: cannot read: {e}") from None
-        out.append((str(path), parse(text, file=str(path), schema=schema)))
+        out.append((str(path), load_rule_file(path, schema)))
     return out
 
 
