@@ -12,13 +12,11 @@ from rulelang.ast import (
     Span,
 )
 from rulelang.engine import (
-    BatchInference,
     CoverConfig,
     Decision,
     Engine,
     EngineConfig,
     FrozenPolicy,
-    InferenceStats,
     make_cover_rule,
 )
 from rulelang.errors import (
@@ -28,6 +26,7 @@ from rulelang.errors import (
     SourceError,
     ZeiglerError,
 )
+from rulelang.inference import BatchInference, InferenceStats
 from rulelang.matcher import (
     CompiledMatcher,
     ReferenceMatcher,

@@ -1,6 +1,6 @@
 """A rule set as a robot controller: the inference engine behind robotsim's BatchController.
 
-:class:`RuleController` runs ``rulelang.engine.BatchInference`` on the
+:class:`RuleController` runs ``rulelang.inference.BatchInference`` on the
 simulator's observations (columns in ``robot_schema`` sensor order) and keeps
 the run's firing statistics for credit assignment (SPEC §3, §5).
 """
@@ -12,7 +12,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from rulelang.ast import Rule
-from rulelang.engine import BatchInference, Engine, EngineConfig, InferenceStats
+from rulelang.engine import Engine, EngineConfig
+from rulelang.inference import BatchInference, InferenceStats
 from rulelang.schema import Schema
 
 __all__ = ["RuleController"]

@@ -13,13 +13,13 @@ from hypothesis import strategies as st
 from rulelang import strategies as rst
 from rulelang.ast import Action, Condition, Rule, Setting
 from rulelang.engine import (
-    BatchInference,
     CoverConfig,
     Engine,
     EngineConfig,
     FrozenPolicy,
     make_cover_rule,
 )
+from rulelang.inference import BatchInference
 from rulelang.matcher import Strategy
 from rulelang.schema import Domain, Schema, Variable
 

@@ -10,7 +10,8 @@ from rich.console import Console
 from rich.table import Table
 
 from rulelang.ast import Action, Condition, Rule, Setting, Span
-from rulelang.engine import BatchInference, Engine, EngineConfig
+from rulelang.engine import Engine, EngineConfig
+from rulelang.inference import BatchInference
 from rulelang.schema import Domain, Schema, Variable
 from rulelang.trace import TraceStep, render_trace
 

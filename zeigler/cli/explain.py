@@ -193,7 +193,7 @@ def explain_states(
     """One decision per state by the evolution's engine, frozen policy ``none``.
 
     With the random strategy one uniform number is drawn per state, in order, from
-    ``np.random.default_rng(seed)`` (as :class:`~rulelang.engine.BatchInference` does
+    ``np.random.default_rng(seed)`` (as :class:`~rulelang.inference.BatchInference` does
     for one step over all states).
     """
     engine = Engine(

@@ -104,7 +104,7 @@ class _TracedRules:
         self.run: Any = None
 
     def reset(self, n_episodes: int, rng: Any) -> None:
-        from rulelang.engine import BatchInference
+        from rulelang.inference import BatchInference
 
         self.run = BatchInference(self.engine, n_episodes, rng, trace=True)
 

@@ -1,0 +1,311 @@
+"""Batched inference over many episodes in lock-step (SPEC §3), with the f_ip / tf_p statistics.
+
+The semantics (frozen states, covering, sequences, random numbers) are those of
+:mod:`rulelang.engine`; :class:`BatchInference` applies them with numpy to B
+episodes at once, looping in Python only over the (few) frozen episodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rulelang.ast import Rule
+from rulelang.engine import Decision, Engine
+from rulelang.matcher import Strategy
+from rulelang.trace import Trace, TraceStep
+
+__all__ = ["BatchInference", "InferenceStats"]
+
+
+@dataclass(frozen=True, slots=True)
+class InferenceStats:
+    """Firing counts of a batch run (SPEC §3, §5.2: f_ip and tf_p).
+
+    Entry ``i`` is ``rules[i]`` with ``origin[i]``: ``"set"`` for the problem-space
+    rules the run started with (entries ``0 .. n_set-1``, in the engine's order),
+    then, in order of first appearance, ``"r0"`` for R0 rules fired by the frozen
+    subtask and ``"cover"`` for covering rules. ``firings[p, i]`` is f_ip (how many
+    times entry i was chosen in episode p) and ``total[p]`` is tf_p, the sum of the
+    row: every firing is some entry's.
+    """
+
+    rules: tuple[Rule, ...]
+    origin: tuple[str, ...]
+    firings: np.ndarray
+    total: np.ndarray
+
+    @property
+    def n_set(self) -> int:
+        """Number of problem-space rules (the leading entries)."""
+        return self.origin.count("set")
+
+    def indices(self, origin: str) -> tuple[int, ...]:
+        """Entries of one origin (``set``, ``r0`` or ``cover``)."""
+        return tuple(i for i, o in enumerate(self.origin) if o == origin)
+
+
+class BatchInference:
+    """Lock-step inference for ``n_episodes`` episodes (SPEC §3), vectorised with numpy.
+
+    The run owns a copy of the engine, whose current set grows with the covering
+    rules it makes. Episodes without a pending sequence and with a matching rule
+    are decided with one batched matcher call; frozen episodes are resolved one by
+    one (ascending index) through :meth:`Engine.decide`.
+
+    Args:
+        engine: the engine to run (not modified).
+        n_episodes: B, the number of episodes (rows of the state arrays).
+        rng: the run's generator (random strategy, covering).
+        trace: record a :class:`TraceStep` per step (single-episode runs only).
+    """
+
+    def __init__(
+        self,
+        engine: Engine,
+        n_episodes: int,
+        rng: np.random.Generator,
+        *,
+        trace: bool = False,
+    ) -> None:
+        if trace and n_episodes != 1:
+            raise ValueError("tracing is for single-episode runs (n_episodes == 1)")
+        self._engine = engine.copy()
+        self._rng = rng
+        self.n_episodes = n_episodes
+        self._names = engine.schema.sensor_names
+        self._action_names = engine.schema.action_names
+        self._default = np.array(
+            [engine.default_action[a] for a in self._action_names], dtype=np.int64
+        )
+        self._entries: list[Rule] = []
+        self._origin: list[str] = []
+        self._steps: list[np.ndarray] = []  # per entry: (k, A) action rows
+        self._r0_entry: dict[int, int] = {}
+        for r in engine.rules:
+            self._new_entry(r, "set")
+        self._cur_entry = np.arange(len(engine.rules), dtype=np.int64)
+        self._rebuild_tables()
+        self._firings = np.zeros((n_episodes, max(len(self._entries), 8)), dtype=np.int64)
+        self._total = np.zeros(n_episodes, dtype=np.int64)
+        self._pending = np.full(n_episodes, -1, dtype=np.int64)
+        self._pos = np.zeros(n_episodes, dtype=np.int64)
+        self._trace: Trace | None = [] if trace else None
+        self._t = 0
+
+    # ----------------------------------------------------------- entries
+
+    def _new_entry(self, rule: Rule, origin: str) -> int:
+        rows = [
+            [self._engine.action_of(rule, k)[a] for a in self._action_names]
+            for k in range(max(len(rule.actions), 1))
+        ]
+        self._entries.append(rule)
+        self._origin.append(origin)
+        self._steps.append(np.array(rows, dtype=np.int64).reshape(len(rows), -1))
+        return len(self._entries) - 1
+
+    def _rebuild_tables(self) -> None:
+        lens = np.array([s.shape[0] for s in self._steps], dtype=np.int64)
+        self._len = lens
+        self._offset = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+        if self._steps:
+            self._flat = np.concatenate(self._steps)
+        else:
+            self._flat = np.zeros((0, len(self._action_names)), dtype=np.int64)
+
+    def _entry_of(self, d: Decision, covers: list[tuple[Rule, int]]) -> int:
+        if d.source in ("set", "partial"):
+            return int(self._cur_entry[d.winner])
+        if d.source == "r0":
+            e = self._r0_entry.get(d.winner)
+            if e is None:
+                e = self._r0_entry[d.winner] = self._new_entry(self._engine.r0[d.winner], "r0")
+            return e
+        if d.source == "cover":
+            assert d.new_rule is not None
+            e = self._new_entry(d.new_rule, "cover")
+            covers.append((d.new_rule, e))
+            return e
+        return -1
+
+    # -------------------------------------------------------------- stepping
+
+    @property
+    def engine(self) -> Engine:
+        """The run's engine (its current set includes the covering rules made so far)."""
+        return self._engine
+
+    @property
+    def pending(self) -> np.ndarray:
+        """(B,) bool: the episode is in the middle of an action sequence."""
+        return self._pending >= 0
+
+    def step(self, states: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        """One match → resolve → act cycle for every active episode.
+
+        Args:
+            states: (B, S) int64 readings, columns in ``schema.sensor_names`` order.
+            active: (B,) bool; inactive episodes get the default action and no firing.
+
+        Returns:
+            (B, A) int64 actions, columns in ``schema.action_names`` order.
+        """
+        x = np.asarray(states, dtype=np.int64)
+        b = self.n_episodes
+        if x.shape != (b, len(self._names)):
+            raise ValueError(f"states must have shape ({b}, {len(self._names)}), got {x.shape}")
+        act = np.ones(b, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        out = np.tile(self._default, (b, 1))
+        seq_info: tuple[int, int] | None = None
+        seq_entry = -1
+
+        pend = act & (self._pending >= 0)
+        if pend.any():
+            eps = np.flatnonzero(pend)
+            e = self._pending[eps]
+            out[eps] = self._flat[self._offset[e] + self._pos[eps]]
+            if self._trace is not None:
+                seq_entry = int(e[0])
+                seq_info = (int(self._pos[0]) + 1, int(self._len[seq_entry]))
+            self._pos[eps] += 1
+            done = self._pos[eps] >= self._len[e]
+            self._pending[eps[done]] = -1
+
+        dec = np.flatnonzero(act & ~pend)
+        decision: Decision | None = None
+        ent_trace = -1
+        if dec.size:
+            eng = self._engine
+            rnd = eng.config.strategy is Strategy.RANDOM
+            u = self._rng.random(dec.size) if rnd else None
+            sub = x[dec]
+            covers: list[tuple[Rule, int]] = []
+            if self._trace is not None:
+                decision = eng.decide(self._state(sub[0]), self._rng, u=_at(u, 0))
+                ent = np.array([self._entry_of(decision, covers)], dtype=np.int64)
+                ent_trace = int(ent[0])
+            else:
+                if rnd:
+                    assert u is not None
+                    win = eng.matcher.pick_random_batch(eng.matcher.match_mask_batch(sub), u)
+                else:
+                    win = eng.matcher.match_batch(sub)
+                ent = np.full(dec.size, -1, dtype=np.int64)
+                hit = win >= 0
+                ent[hit] = self._cur_entry[win[hit]]
+                for k in np.flatnonzero(~hit).tolist():
+                    d = eng.decide(self._state(sub[k]), self._rng, u=_at(u, k))
+                    ent[k] = self._entry_of(d, covers)
+            if len(self._len) != len(self._entries):
+                self._rebuild_tables()
+            if len(self._entries) > self._firings.shape[1]:
+                grow = max(len(self._entries), 2 * self._firings.shape[1])
+                self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
+            if covers:
+                eng.add_rules([r for r, _ in covers])
+                self._cur_entry = np.concatenate(
+                    [self._cur_entry, np.asarray([e for _, e in covers], dtype=np.int64)]
+                )
+            fired = ent >= 0
+            eps = dec[fired]
+            e = ent[fired]
+            self._firings[eps, e] += 1
+            self._total[eps] += 1
+            out[eps] = self._flat[self._offset[e]]
+            long = self._len[e] > 1
+            self._pending[eps[long]] = e[long]
+            self._pos[eps[long]] = 1
+            if self._trace is not None and fired.any() and self._len[e[0]] > 1:
+                seq_info = (1, int(self._len[e[0]]))
+
+        if self._trace is not None and act[0]:
+            self._record(x[0], out[0], decision, ent_trace if decision else seq_entry, seq_info)
+        self._t += 1
+        return out
+
+    def _state(self, row: np.ndarray) -> dict[str, int]:
+        return dict(zip(self._names, row.tolist(), strict=True))
+
+    def _record(
+        self,
+        row: np.ndarray,
+        action: np.ndarray,
+        d: Decision | None,
+        entry: int,
+        seq: tuple[int, int] | None,
+    ) -> None:
+        assert self._trace is not None
+        state = tuple(zip(self._names, row.tolist(), strict=True))
+        acts = tuple(zip(self._action_names, action.tolist(), strict=True))
+        strategy = self._engine.config.strategy.value
+        if d is None:  # a later step of a pending sequence
+            k, n = seq if seq is not None else (0, 0)
+            self._trace.append(
+                TraceStep(
+                    self._t,
+                    state,
+                    (),
+                    entry,
+                    "sequence",
+                    strategy,
+                    self._entries[entry].strength,
+                    False,
+                    f"action {k} of {n} of the rule's sequence; no matching",
+                    acts,
+                    seq,
+                )
+            )
+            return
+        matching = tuple(int(self._cur_entry[i]) for i in d.matching)
+        strength = d.rule.strength if d.rule is not None else None
+        self._trace.append(
+            TraceStep(
+                self._t,
+                state,
+                matching,
+                entry,
+                d.source,
+                strategy,
+                strength,
+                d.tie,
+                d.reason,
+                acts,
+                seq,
+            )
+        )
+
+    # ------------------------------------------------------------ results
+
+    @property
+    def stats(self) -> InferenceStats:
+        """A snapshot of the firing statistics so far."""
+        n = len(self._entries)
+        return InferenceStats(
+            tuple(self._entries),
+            tuple(self._origin),
+            self._firings[:, :n].copy(),
+            self._total.copy(),
+        )
+
+    @property
+    def new_rules(self) -> tuple[Rule, ...]:
+        """Covering rules made so far, in order."""
+        return tuple(r for r, o in zip(self._entries, self._origin, strict=True) if o == "cover")
+
+    @property
+    def reintroduced(self) -> tuple[Rule, ...]:
+        """R0 rules the frozen-state subtask fired (reintroduction candidates), in order."""
+        return tuple(r for r, o in zip(self._entries, self._origin, strict=True) if o == "r0")
+
+    @property
+    def trace(self) -> Trace:
+        """The per-step records (``trace=True`` runs)."""
+        if self._trace is None:
+            raise ValueError("this run was not traced (BatchInference(..., trace=True))")
+        return self._trace
+
+
+def _at(u: np.ndarray | None, k: int) -> float | None:
+    return None if u is None else float(u[k])
