@@ -9,44 +9,25 @@ leaves this module. Lark's errors are translated here into
 from __future__ import annotations
 
 import bisect
-import contextvars
 import functools
 import itertools
 import re
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from lark import Lark, Token, Transformer, Tree
-from lark.common import LexerConf
+from lark import Lark, Token
 from lark.exceptions import LarkError, UnexpectedCharacters, UnexpectedInput, UnexpectedToken
-from lark.lexer import Lexer, PatternRE, PatternStr
 
 from rulelang.ast import (
-    Action,
-    ActionDecl,
-    Condition,
-    Header,
-    Rule,
     RuleSet,
-    SensorDecl,
-    Setting,
-    Span,
-    natural_key,
 )
 from rulelang.errors import RuleSyntaxError, SourceError, ZeiglerError
 from rulelang.printer import FileComments
 from rulelang.schema import Schema
+from rulelang.tokens import FIRST_LINE, FastLexer
+from rulelang.transform import FILE, Parsed, ToAst
 from rulelang.validate import (
-    ActionPos,
-    ConditionPlace,
-    ConditionPos,
-    Located,
-    Pos,
-    RulePos,
-    SettingPlace,
-    SettingPos,
     SourceMap,
     _check_all,
     raise_errors,
@@ -100,354 +81,6 @@ READABLE = {
 _START_SYMBOLS = ["start", "header_part", "rules_part"]
 _MAX_ERRORS = 100
 
-#: The file name spans are built with; set around each parse (the parser is shared).
-_FILE: contextvars.ContextVar[str] = contextvars.ContextVar("rulelang_file", default="<string>")
-#: The line number the lexer starts counting at (a piece of a file, in check()'s recovery).
-_FIRST_LINE: contextvars.ContextVar[int] = contextvars.ContextVar("rulelang_line", default=1)
-
-
-def _span(first: Token, last: Token) -> Span:
-    return Span(_FILE.get(), first.line, first.column, last.end_line, last.end_column)  # type: ignore[arg-type]
-
-
-@dataclass(frozen=True, slots=True)
-class _Parsed:
-    """What one parse yields: the AST and where each part of it was written."""
-
-    rule_set: RuleSet
-    rules: tuple[RulePos, ...]
-    sensors: tuple[Located, ...]
-    actions: tuple[Located, ...]
-    problems: tuple[tuple[Located, str], ...]
-    header_lines: tuple[int, ...]
-
-
-#: ``natural_key`` cached: the AST orders conditions by it, and positions must follow.
-_sort_key = functools.lru_cache(maxsize=4096)(natural_key)
-
-_ATOM = re.compile(
-    r"\([ \t]*(?P<name>[A-Za-z_][A-Za-z0-9_]*)[ \t]+[iI][sS][ \t]+\[?[ \t]*(?P<lo>[+-]?[0-9]+)"
-    r"(?:[ \t]+(?P<hi>[+-]?[0-9]+))?"
-)
-
-
-def _atom_parts(t: Token) -> tuple[str, int, int]:
-    """Name and bounds of an ATOM token such as ``(speed is [30 40])`` or ``(speed is 30)``."""
-    parts = t.value[1:-1].replace("[", " ").replace("]", " ").split()
-    lo = int(parts[2])
-    return parts[0], lo, int(parts[3]) if len(parts) == 4 else lo
-
-
-class _AtomPos:
-    """Positions inside one ATOM token, worked out only when an error needs them."""
-
-    __slots__ = ("tok",)
-
-    def __init__(self, tok: Token) -> None:
-        self.tok = tok
-
-    def _at(self, group: str) -> Pos:
-        m = _ATOM.match(self.tok.value)
-        if m is None:  # pragma: no cover - the grammar's ATOM pattern guarantees a match
-            raise RuntimeError(f"bad ATOM token {self.tok.value!r}")
-        if m.start(group) < 0:
-            group = "lo"
-        return Pos(self.tok.line, self.tok.column + m.start(group))  # type: ignore[arg-type,operator]
-
-    @property
-    def name(self) -> Pos:
-        return self._at("name")
-
-    @property
-    def lo(self) -> Pos:
-        return self._at("lo")
-
-    @property
-    def hi(self) -> Pos:
-        return self._at("hi")
-
-    @property
-    def value(self) -> Pos:
-        return self._at("lo")
-
-
-class _ToAst(Transformer[Token, Any]):
-    """Builds AST nodes, and their positions, bottom-up while Lark parses.
-
-    Each method gets the children of one grammar rule (tokens, or what the
-    methods below returned). A grammar rule without a method here is caught
-    when the parser is built (:func:`_lark`); ``__default__`` raises too.
-    """
-
-    def __default__(self, data: Any, children: Any, meta: Any) -> Any:
-        # Lark's own helper rules (``__start_star_0`` for ``x*``) are inlined
-        # into their parent, which needs them as trees; every named rule maps.
-        if str(data).startswith("_"):
-            return Tree(data, children, meta)
-        raise NotImplementedError(f"grammar rule {data!r} has no AST mapping")
-
-    # value: VALUE | [lo] | [lo hi] | bare lo
-    def value(self, c: list[Token]) -> tuple[int, int, Located, Located]:
-        t = c[0]
-        if len(c) == 1:
-            if t.type == "INT":
-                return int(t), int(t), t, t
-            text: str = t.value
-            inner = text[1:-1]
-            parts = inner.split()
-            col = t.column + 1 + len(inner) - len(inner.lstrip())  # type: ignore[operator]
-            lo_pos = Pos(t.line, col)  # type: ignore[arg-type]
-            if len(parts) == 1:
-                v = int(parts[0])
-                return v, v, lo_pos, lo_pos
-            hi_col = t.column + 1 + inner.rindex(parts[1])  # type: ignore[operator]
-            return int(parts[0]), int(parts[1]), lo_pos, Pos(t.line, hi_col)  # type: ignore[arg-type]
-        if len(c) == 3:
-            t = c[1]
-            return int(t), int(t), t, t
-        return int(c[1]), int(c[2]), c[1], c[2]
-
-    def _append(self, c: list[Any]) -> list[Any]:
-        if not c:
-            return []
-        c[0].append(c[1])
-        return c[0]
-
-    header_items = rules = conditions = settings = sequels = _append
-
-    def condition(self, c: list[Any]) -> tuple[Condition, ConditionPlace]:
-        if len(c) == 1:
-            t: Token = c[0]
-            name_s, lo, hi = _atom_parts(t)
-            span = Span(_FILE.get(), t.line, t.column, t.end_line, t.end_column)  # type: ignore[arg-type]
-            return Condition(name_s, lo, hi, span), _AtomPos(t)
-        name: Token = c[1]
-        lo, hi, lo_t, hi_t = c[3]
-        return (
-            Condition(str(name), lo, hi, _span(c[0], c[4])),
-            ConditionPos(name, lo_t, hi_t),
-        )
-
-    def setting(self, c: list[Any]) -> tuple[Setting, SettingPlace, Located | None]:
-        if len(c) == 1:
-            t: Token = c[0]
-            name_s, lo, hi = _atom_parts(t)
-            span = Span(_FILE.get(), t.line, t.column, t.end_line, t.end_column)  # type: ignore[arg-type]
-            where = _AtomPos(t)
-            return Setting(name_s, lo, span), where, where.hi if hi != lo else None
-        name: Token = c[1]
-        lo, hi, lo_t, hi_t = c[3]
-        bad = hi_t if hi != lo else None
-        return Setting(str(name), lo, _span(c[0], c[4])), SettingPos(name, lo_t), bad
-
-    def action(self, c: list[Any]) -> tuple[Action, ActionPos, list[Located]]:
-        items = c[1]
-        items.sort(key=lambda it: _sort_key(it[0].variable))
-        bad = [it[2] for it in items if it[2] is not None]
-        return (
-            Action(tuple(it[0] for it in items), _span(c[0], c[-1])),
-            ActionPos(c[0], tuple(it[1] for it in items)),
-            bad,
-        )
-
-    def sequel(self, c: list[Any]) -> Any:
-        return c[2]
-
-    def strength(self, c: list[Token]) -> tuple[float, Token]:
-        return float(c[1]), c[1]
-
-    def rule(self, c: list[Any]) -> tuple[Rule, RulePos, list[Located]]:
-        # IF LPAR conditions RPAR THEN action sequels strength?
-        conds = c[2]
-        then_tok: Token = c[4]
-        acts = [c[5], *c[6]]
-        strength = 0.0
-        strength_tok: Token | None = None
-        if len(c) == 8:
-            strength, strength_tok = c[7]
-        conds.sort(key=lambda it: _sort_key(it[0].sensor))
-        bad: list[Located] = []
-        for a in acts:
-            bad.extend(a[2])
-        first: Token = c[0]
-        if strength_tok is not None:
-            end_line, end_column = strength_tok.end_line, strength_tok.end_column
-        else:
-            end_span = acts[-1][0].span
-            end_line, end_column = end_span.end_line, end_span.end_column
-        span = Span(_FILE.get(), first.line, first.column, end_line, end_column)  # type: ignore[arg-type]
-        rule = Rule(tuple(it[0] for it in conds), tuple(a[0] for a in acts), strength, span)
-        pos = RulePos(
-            first,
-            then_tok,
-            tuple(it[1] for it in conds),
-            tuple(a[1] for a in acts),
-            strength_tok,
-        )
-        return rule, pos, bad
-
-    def species(self, c: list[Token]) -> tuple[str, Token, Token]:
-        return "species", c[0], c[1]
-
-    def task(self, c: list[Token]) -> tuple[str, Token, Token]:
-        return "task", c[0], c[1]
-
-    def sensor_decl(self, c: list[Token]) -> tuple[str, Token, SensorDecl]:
-        name = c[1]
-        lo, hi = int(c[2]), int(c[4])
-        step = 1
-        nothing: int | None = None
-        rest = c[5:]
-        while rest:
-            kw = rest[0].type
-            if kw == "STEP":
-                step = int(rest[1])
-            else:
-                nothing = int(rest[1])
-            rest = rest[2:]
-        return "sensor", name, SensorDecl(str(name), lo, hi, step, nothing, _span(c[0], c[-1]))
-
-    def action_decl(self, c: list[Token]) -> tuple[str, Token, ActionDecl]:
-        values = tuple(int(t) for t in c[2:] if t.type == "INT")
-        return "action", c[1], ActionDecl(str(c[1]), values, _span(c[0], c[-1]))
-
-    def header_item(self, c: list[Any]) -> Any:
-        return c[0]
-
-    def start(self, c: list[Any]) -> _Parsed:
-        return _assemble([*c[0], *c[1]])
-
-    def header_part(self, c: list[Any]) -> _Parsed:
-        return _assemble(c[0])
-
-    def rules_part(self, c: list[Any]) -> _Parsed:
-        return _assemble(c[0])
-
-
-def _assemble(items: list[Any]) -> _Parsed:
-    species: str | None = None
-    task: str | None = None
-    header_first: Token | None = None
-    header_last: Token | None = None
-    sensors: list[SensorDecl] = []
-    sensor_pos: list[Located] = []
-    actions: list[ActionDecl] = []
-    action_pos: list[Located] = []
-    problems: list[tuple[Located, str]] = []
-    rules: list[Rule] = []
-    rule_pos: list[RulePos] = []
-    header_lines: list[int] = []
-    for it in items:
-        kind = it[0]
-        if type(kind) is str:
-            kw: Token = it[1]
-            header_lines.append(kw.line)  # type: ignore[arg-type]
-            if kind in ("species", "task"):
-                name_tok: Token = it[2]
-                if header_first is None:
-                    header_first = kw
-                header_last = name_tok
-                if kind == "species":
-                    if species is not None:
-                        problems.append((kw, "species is given twice"))
-                    species = str(name_tok)
-                else:
-                    if task is not None:
-                        problems.append((kw, "task is given twice"))
-                    task = str(name_tok)
-            elif kind == "sensor":
-                sensors.append(it[2])
-                sensor_pos.append(it[1])
-            else:
-                actions.append(it[2])
-                action_pos.append(it[1])
-        else:
-            rule, pos, bad = it
-            rules.append(rule)
-            rule_pos.append(pos)
-            for t in bad:
-                problems.append((t, "an action sets one value, not an interval"))
-    hspan = _span(header_first, header_last) if header_first and header_last else None
-    rs = RuleSet(
-        tuple(rules),
-        Header(species, task, hspan),
-        tuple(sensors),
-        tuple(actions),
-    )
-    return _Parsed(
-        rs,
-        tuple(rule_pos),
-        tuple(sensor_pos),
-        tuple(action_pos),
-        tuple(problems),
-        tuple(header_lines),
-    )
-
-
-class _FastLexer(Lexer):
-    """A one-regex lexer for the grammar's terminals, faster than Lark's basic lexer.
-
-    Built from the grammar's own terminal definitions (so ``rule.lark`` stays
-    the one source of truth): the ignored terminals, the regex terminals by
-    priority and width, the punctuation strings longest first. Keywords are
-    strings a NAME also matches; a NAME match is retyped by a dictionary look-up
-    of its lower-cased text, so ``ifx`` is a name and ``If`` is the keyword.
-    """
-
-    def __init__(self, conf: LexerConf) -> None:
-        by_name = {t.name: t for t in conf.terminals}
-        ignore = set(conf.ignore)
-        regexes = [t for t in conf.terminals if isinstance(t.pattern, PatternRE)]
-        strings = [t for t in conf.terminals if isinstance(t.pattern, PatternStr)]
-        name_re = re.compile(by_name["NAME"].pattern.to_regexp())
-        self.keywords: dict[str, str] = {}
-        literals = []
-        for t in strings:
-            if name_re.fullmatch(t.pattern.value):
-                self.keywords[t.pattern.value.lower()] = t.name
-            else:
-                literals.append(t)
-        regexes.sort(key=lambda t: (t.name not in ignore, -t.priority, -t.pattern.max_width))
-        literals.sort(key=lambda t: -len(t.pattern.value))
-        parts = [f"(?P<{t.name}>{t.pattern.to_regexp()})" for t in [*regexes, *literals]]
-        # Leading white space is folded into each match: half the regex calls.
-        ws = by_name["WS"].pattern.to_regexp()
-        self.master = re.compile(f"(?:{ws})?(?:" + "|".join(parts) + ")")
-        self.ignore = frozenset(ignore)
-        self.allowed = {t.name for t in conf.terminals} - ignore
-
-    def lex(self, data: str) -> Iterator[Token]:  # type: ignore[override]
-        keywords = self.keywords
-        ignore = self.ignore
-        line = _FIRST_LINE.get()
-        line_start = 0
-        pos = 0
-        for m in self.master.finditer(data):
-            if m.start() != pos:
-                break
-            pos = m.end()
-            kind = m.lastgroup
-            start = m.start(kind)  # type: ignore[arg-type]
-            if start != m.start():
-                nl = data.count("\n", m.start(), start)
-                if nl:
-                    line += nl
-                    line_start = data.rindex("\n", 0, start) + 1
-            if kind in ignore:
-                value = m.group(kind)
-                nl = value.count("\n")
-                if nl:
-                    line += nl
-                    line_start = start + value.rindex("\n") + 1
-                continue
-            value = m.group(kind)  # type: ignore[arg-type]
-            if kind == "NAME":
-                kind = keywords.get(value.lower(), "NAME")
-            col = start - line_start + 1
-            yield Token(kind, value, start, line, col, line, col + len(value), pos)  # type: ignore[arg-type]
-        if pos != len(data):
-            raise UnexpectedCharacters(data, pos, line, pos - line_start + 1, allowed=self.allowed)
-
 
 def _unmapped_rules(parser: Lark, transformer: object) -> list[str]:
     """Grammar rules the transformer has no method for (they would build Lark trees)."""
@@ -460,7 +93,7 @@ def _unmapped_rules(parser: Lark, transformer: object) -> list[str]:
 def _lark_options() -> dict[str, Any]:
     return {
         "parser": "lalr",
-        "lexer": _FastLexer,
+        "lexer": FastLexer,
         "start": _START_SYMBOLS,
         "maybe_placeholders": False,
     }
@@ -481,7 +114,7 @@ def bare_lark(*, fast_lexer: bool = False) -> Lark:
 @functools.cache
 def _lark() -> Lark:
     """The process-wide parser, built on first use."""
-    transformer = _ToAst()
+    transformer = ToAst()
     parser = Lark.open_from_package(
         "rulelang.grammars", "rule.lark", ("",), transformer=transformer, **_lark_options()
     )
@@ -599,14 +232,14 @@ def _raw_parse(
     *,
     first_line: int = 1,
     lines: Sequence[str] | None = None,
-) -> _Parsed:
+) -> Parsed:
     """Syntax only: the AST and its positions, or a translated syntax error.
 
     ``text`` may be a piece of a file that begins at the start of line
     ``first_line``; ``lines`` are then the whole file's, for error messages.
     """
-    file_token = _FILE.set(file)
-    line_token = _FIRST_LINE.set(first_line)
+    file_token = FILE.set(file)
+    line_token = FIRST_LINE.set(first_line)
     try:
         result = _lark().parse(text, start=start)
     except UnexpectedInput as e:
@@ -614,14 +247,14 @@ def _raw_parse(
     except LarkError as e:  # pragma: no cover - Lark's other errors are grammar bugs
         raise RuleSyntaxError(f"syntax error: {e}", file=file, line=1, column=1) from e
     finally:
-        _FIRST_LINE.reset(line_token)
-        _FILE.reset(file_token)
-    if not isinstance(result, _Parsed):  # pragma: no cover - guarded by _unmapped_rules
+        FIRST_LINE.reset(line_token)
+        FILE.reset(file_token)
+    if not isinstance(result, Parsed):  # pragma: no cover - guarded by _unmapped_rules
         raise RuntimeError(f"parser returned {type(result).__name__}, not an AST")
     return result
 
 
-def _source_map(parsed: _Parsed, text: str, file: str) -> SourceMap:
+def _source_map(parsed: Parsed, text: str, file: str) -> SourceMap:
     return SourceMap(
         file,
         tuple(_lines(text)),
@@ -662,7 +295,7 @@ def _comment_text(raw: str) -> str:
     return body[1:] if body.startswith(" ") else body
 
 
-def _comments(text: str, parsed: _Parsed) -> FileComments:
+def _comments(text: str, parsed: Parsed) -> FileComments:
     """Attach each comment to a place: preamble, the rule below (or around) it, trailer."""
     if "#" not in text:
         return FileComments()
@@ -743,9 +376,9 @@ def _recover(
     first_at = line_starts[min(first.line, len(line_starts)) - 1] + first.column - 1
     errors: list[SourceError] = [first]
     segs = list(_segments(text))
-    header: _Parsed | None = None
+    header: Parsed | None = None
     header_ok = True
-    good: list[_Parsed] = []
+    good: list[Parsed] = []
     for n, (a, b) in enumerate(segs):
         first_line = bisect.bisect_right(line_starts, a)
         last = n + 1 == len(segs)
@@ -783,7 +416,7 @@ def _recover(
             good.append(p)
     parts = ([header] if header is not None else []) + good
     base = header.rule_set if header is not None else RuleSet(())
-    merged = _Parsed(
+    merged = Parsed(
         base.with_rules(r for g in good for r in g.rule_set.rules),
         tuple(pos for g in good for pos in g.rules),
         header.sensors if header is not None else (),

@@ -10,7 +10,6 @@ from rulelang.parser import (
     KEYWORDS,
     READABLE,
     _lark,
-    _ToAst,
     _unmapped_rules,
     bare_lark,
     check,
@@ -19,6 +18,7 @@ from rulelang.parser import (
     parse_with_comments,
 )
 from rulelang.schema import Schema
+from rulelang.transform import ToAst
 
 # Section 4.2.1, avoidance sample, with the "....." line removed.
 AVOID_SAMPLE = """\
@@ -309,7 +309,7 @@ def test_expected_tokens_are_readable() -> None:
 
 
 def test_every_grammar_rule_has_an_ast_mapping() -> None:
-    assert _unmapped_rules(_lark(), _ToAst()) == []
+    assert _unmapped_rules(_lark(), ToAst()) == []
     # The check does see a transformer that lacks mappings.
     assert {"condition", "rule", "value"} <= set(_unmapped_rules(_lark(), object()))
 
@@ -317,7 +317,7 @@ def test_every_grammar_rule_has_an_ast_mapping() -> None:
 def test_unmapped_rule_fails_loudly() -> None:
     from lark import Tree
 
-    t = _ToAst()
+    t = ToAst()
     with pytest.raises(NotImplementedError, match="no AST mapping"):
         t.__default__("brand_new_rule", [], None)
     assert isinstance(t.__default__("__helper_star_0", [], None), Tree)
@@ -456,9 +456,9 @@ def test_pygments_lexer(rules_dir: pytest.TempPathFactory) -> None:
     ids=["avoid", "track", "merged", "header", "mixed"],
 )
 def test_fast_lexer_matches_larks_basic_lexer(text: str) -> None:
-    from rulelang.parser import _FastLexer
+    from rulelang.tokens import FastLexer
 
     bare = bare_lark()
-    ours = [(t.type, t.value, t.line, t.column) for t in _FastLexer(bare.lexer_conf).lex(text)]
+    ours = [(t.type, t.value, t.line, t.column) for t in FastLexer(bare.lexer_conf).lex(text)]
     theirs = [(t.type, t.value, t.line, t.column) for t in bare.lex(text)]
     assert ours == theirs
