@@ -18,6 +18,7 @@ import functools
 from hypothesis import strategies as st
 
 from rulelang.ast import Action, Condition, Header, Rule, RuleSet, Setting
+from rulelang.parser import KEYWORDS
 from rulelang.schema import Domain, Schema, Variable
 
 __all__ = [
@@ -31,28 +32,11 @@ __all__ = [
     "token_soup",
 ]
 
-# Kept in step with rulelang.parser.KEYWORDS (not imported: no parser needed here).
-_KEYWORDS = frozenset(
-    {
-        "if",
-        "then",
-        "and",
-        "strength",
-        "is",
-        "species",
-        "task",
-        "sensor",
-        "action",
-        "step",
-        "nothing",
-    }
-)
-
 
 def names() -> st.SearchStrategy[str]:
     """Names as the language allows them (not keywords), short and lower-case."""
     return st.from_regex(r"[a-z][a-z0-9_]{0,10}", fullmatch=True).filter(
-        lambda n: n not in _KEYWORDS
+        lambda n: n not in KEYWORDS
     )
 
 

@@ -12,7 +12,6 @@ from rulelang.parser import KEYWORDS, parse
 from rulelang.printer import format_rule_set
 from rulelang.schema import Schema
 from rulelang.strategies import (
-    _KEYWORDS,
     _hypothesis_setup_hook,
     names,
     rule_sets,
@@ -22,10 +21,6 @@ from rulelang.strategies import (
 )
 from rulelang.validate import find_errors
 from zeigler.robot_schema import robot_schema
-
-
-def test_keyword_lists_agree() -> None:
-    assert _KEYWORDS == KEYWORDS
 
 
 def test_entry_point_is_declared_and_loads() -> None:
