@@ -228,6 +228,24 @@ class _Names:
         self.actions: dict[str, Variable] = {v.name: v for v in schema.actions}
         self.aliases = dict(schema.aliases)
 
+    def resolve(
+        self, name: str, *, action: bool, rep: _Reporter, where: Located | None, index: int
+    ) -> tuple[str, Variable | None]:
+        """The canonical name (SPEC D2 aliases) and its variable; an unknown name is reported."""
+        canon = self.aliases.get(name, name)
+        var = (self.actions if action else self.sensors).get(canon)
+        if var is None:
+            hint = self.schema.suggest(name, actions=action)
+            kind = "action variable" if action else "sensor"
+            rep.add(
+                where,
+                f"unknown {kind} {name}",
+                rule_index=index,
+                hint=f"did you mean {hint}?" if hint else None,
+            )
+            return name, None
+        return canon, var
+
 
 def _check_value(
     rep: _Reporter,
@@ -265,17 +283,10 @@ def _check_rule(
         name = cond.sensor
         var: Variable | None = None
         if names is not None:
-            canon = names.aliases.get(name, name)
-            var = names.sensors.get(canon)
-            if var is None:
-                hint = names.schema.suggest(name)
-                rep.add(
-                    cpos.name if cpos else None,
-                    f"unknown sensor {name}",
-                    rule_index=index,
-                    hint=f"did you mean {hint}?" if hint else None,
-                )
-            elif canon != name:
+            canon, var = names.resolve(
+                name, action=False, rep=rep, where=cpos.name if cpos else None, index=index
+            )
+            if canon != name:
                 name = canon
                 cond = Condition(canon, cond.lo, cond.hi, cond.span)
                 changed = True
@@ -320,17 +331,10 @@ def _check_rule(
             vname = st.variable
             avar: Variable | None = None
             if names is not None:
-                canon = names.aliases.get(vname, vname)
-                avar = names.actions.get(canon)
-                if avar is None:
-                    hint = names.schema.suggest(vname, actions=True)
-                    rep.add(
-                        spos.name if spos else None,
-                        f"unknown action variable {vname}",
-                        rule_index=index,
-                        hint=f"did you mean {hint}?" if hint else None,
-                    )
-                elif canon != vname:
+                canon, avar = names.resolve(
+                    vname, action=True, rep=rep, where=spos.name if spos else None, index=index
+                )
+                if canon != vname:
                     vname = canon
                     st = Setting(canon, st.value, st.span)
                     act_changed = True
