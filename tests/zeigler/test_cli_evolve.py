@@ -286,6 +286,41 @@ def test_workers_do_not_change_the_results(base_run: Path, tmp_path: Path) -> No
         assert (out / name).read_bytes() == (base_run / name).read_bytes()
 
 
+def _without_wall_clock(obj: object) -> object:
+    """``obj`` with every wall-clock field (``wall_*``) dropped: all else must reproduce."""
+    if isinstance(obj, dict):
+        return {k: _without_wall_clock(v) for k, v in obj.items() if not k.startswith("wall")}
+    if isinstance(obj, list):
+        return [_without_wall_clock(v) for v in obj]
+    return obj
+
+
+def test_serial_and_dask_local_cluster_give_the_same_run_directory(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    runs = [tmp_path / "serial" / "run", tmp_path / "dask" / "run"]  # same name: same curve title
+    for out, extra in zip(runs, [[], ["--scheduler", "local", "--workers", "2"]], strict=True):
+        out.parent.mkdir()
+        assert (
+            evolve(*SEEDS, *TINY, "--generations", "2", "--out", str(out), "--quiet", *extra) == 0
+        )
+    a, b = runs
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    for name in names:
+        if name == "checkpoint.json":
+            assert _without_wall_clock(json.loads((a / name).read_text())) == _without_wall_clock(
+                json.loads((b / name).read_text())
+            )
+        elif name == "history.jsonl":
+            rows = [
+                [_without_wall_clock(json.loads(ln)) for ln in (d / name).read_text().splitlines()]
+                for d in runs
+            ]
+            assert rows[0] == rows[1]
+        else:
+            assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
 def test_bad_scheduler_address_exits_2_before_making_the_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
