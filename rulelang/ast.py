@@ -24,6 +24,7 @@ __all__ = [
     "SensorDecl",
     "Setting",
     "Span",
+    "conjoin_conditions",
     "natural_key",
 ]
 
@@ -60,6 +61,27 @@ class Condition:
 
     def matches(self, value: int) -> bool:
         return self.lo <= value <= self.hi
+
+
+def conjoin_conditions(
+    a: Iterable[Condition], b: Iterable[Condition]
+) -> tuple[Condition, ...] | None:
+    """The conjunction of two condition lists: their union, intervals intersected where both
+    constrain a sensor; None when such an intersection is empty (nothing satisfies both).
+
+    ``a``'s sensors come first, in order, then ``b``'s new ones.
+    """
+    out: dict[str, Condition] = {c.sensor: c for c in a}
+    for c in b:
+        other = out.get(c.sensor)
+        if other is None:
+            out[c.sensor] = c
+            continue
+        lo, hi = max(other.lo, c.lo), min(other.hi, c.hi)
+        if lo > hi:
+            return None
+        out[c.sensor] = Condition(c.sensor, lo, hi)
+    return tuple(out.values())
 
 
 @dataclass(frozen=True, slots=True)

@@ -52,7 +52,7 @@ from typing import Literal
 
 import numpy as np
 
-from rulelang.ast import Action, Condition, Header, Rule, RuleSet, Setting
+from rulelang.ast import Action, Condition, Header, Rule, RuleSet, Setting, conjoin_conditions
 
 __all__ = [
     "MergeError",
@@ -166,19 +166,17 @@ def merge_conditions(a: Sequence[Condition], b: Sequence[Condition]) -> tuple[Co
         MergeError: a shared sensor's intervals do not overlap (the rules can never
             fire at the same state).
     """
-    out: dict[str, Condition] = {c.sensor: c for c in a}
-    for c in b:
-        other = out.get(c.sensor)
-        if other is None:
-            out[c.sensor] = c
-            continue
-        lo, hi = max(other.lo, c.lo), min(other.hi, c.hi)
-        if lo > hi:
-            raise MergeError(
-                f"{c.sensor}: [{other.lo} {other.hi}] and [{c.lo} {c.hi}] do not overlap"
-            )
-        out[c.sensor] = Condition(c.sensor, lo, hi)
-    return tuple(out.values())
+    conditions = conjoin_conditions(a, b)
+    if conditions is None:
+        mine = {c.sensor: c for c in a}
+        c = next(c for c in b if c.sensor in mine and not _overlap(mine[c.sensor], c))
+        o = mine[c.sensor]
+        raise MergeError(f"{c.sensor}: [{o.lo} {o.hi}] and [{c.lo} {c.hi}] do not overlap")
+    return conditions
+
+
+def _overlap(x: Condition, y: Condition) -> bool:
+    return max(x.lo, y.lo) <= min(x.hi, y.hi)
 
 
 def merge_actions(

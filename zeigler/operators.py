@@ -13,7 +13,7 @@ from itertools import product
 
 import numpy as np
 
-from rulelang.ast import Action, Condition, Rule, Setting
+from rulelang.ast import Action, Condition, Rule, Setting, conjoin_conditions
 from rulelang.schema import Schema
 
 __all__ = [
@@ -85,17 +85,10 @@ def and_combine(a: Rule, b: Rule) -> Rule | None:
     skipped (None) when that intersection is empty. The actions are ``a``'s
     followed by ``b``'s. Strength: the higher of the two.
     """
-    by_sensor: dict[str, Condition] = {c.sensor: c for c in a.conditions}
-    for c in b.conditions:
-        old = by_sensor.get(c.sensor)
-        if old is None:
-            by_sensor[c.sensor] = c
-            continue
-        lo, hi = max(old.lo, c.lo), min(old.hi, c.hi)
-        if lo > hi:
-            return None
-        by_sensor[c.sensor] = Condition(c.sensor, lo, hi)
-    return Rule(tuple(by_sensor.values()), a.actions + b.actions, max(a.strength, b.strength))
+    conditions = conjoin_conditions(a.conditions, b.conditions)
+    if conditions is None:
+        return None
+    return Rule(conditions, a.actions + b.actions, max(a.strength, b.strength))
 
 
 @dataclass(frozen=True, slots=True)
