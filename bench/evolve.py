@@ -210,10 +210,11 @@ def cli_run(generations: int, workers: int, extra: tuple[str, ...] = ()) -> dict
 
 def _coevolution(zcfg: Any, sim: Any, seed: int = 1, batch_size: int | None = None) -> Any:
     from zeigler.coevolve import Coevolution, CoevolutionConfig, RobotStateCollector
-    from zeigler.robot_task import RobotTask, schema_for
+    from zeigler.robot_schema import robot_schema
+    from zeigler.robot_task import RobotTask
     from zeigler.species import load_species
 
-    species = load_species([str(p) for p in SEED_FILES], schema_for(sim))
+    species = load_species([str(p) for p in SEED_FILES], robot_schema(sim))
     names = sorted({s.task for s in species} | {"combined"})
     if batch_size is None:
         tasks = {t: RobotTask(t, sim) for t in names}
@@ -306,12 +307,13 @@ def eval_points(co: Any, quick: bool) -> list[dict[str, Any]]:
     problems, rules in the set (padded with random first-population rules), MAX_STEP."""
     from robotsim.config import SimConfig
     from zeigler.population import random_rule
-    from zeigler.robot_task import RobotTask, schema_for
+    from zeigler.robot_schema import robot_schema
+    from zeigler.robot_task import RobotTask
 
     z = co.collaboration if co.collaboration is not None else next(iter(co.species.values()))
     base_rules = tuple(z.best.rules)
     rng = np.random.default_rng(7)
-    schema = schema_for(SimConfig())
+    schema = robot_schema(SimConfig())
 
     def rules_of(n: int) -> tuple[Any, ...]:
         extra = [random_rule(schema, rng) for _ in range(max(n - len(base_rules), 0))]

@@ -20,30 +20,13 @@ from rulelang.ast import Rule
 from rulelang.engine import CoverConfig, EngineConfig
 from rulelang.schema import Schema
 from zeigler.controller import RuleController
-from zeigler.robot_schema import RobotSchemaParams, robot_schema
+from zeigler.robot_schema import robot_schema
 from zeigler.task import Evaluation
 
-__all__ = ["RobotTask", "default_engine_config", "schema_for"]
+__all__ = ["RobotTask", "default_engine_config"]
 
 #: Internal sensors covering never conditions on (a rule on ``time`` would fire once).
 INTERNAL_SENSORS = ("last_turn", "time", "steps")
-
-
-def schema_for(sim: SimConfig) -> Schema:
-    """The robot schema matching a simulator configuration's sensors."""
-    return robot_schema(
-        RobotSchemaParams(
-            no_of_sensors=sim.no_of_sensors,
-            no_of_object_sensors=sim.no_of_object_sensors,
-            range_of_sensor=sim.range_of_sensor,
-            step_of_range=sim.step_of_range,
-            no_obstacle=sim.no_obstacle,
-            max_speed=sim.max_speed,
-            change_in_speed=sim.change_in_speed,
-            max_angle_change=sim.max_angle_change,
-            max_step=sim.max_step,
-        )
-    )
 
 
 def default_engine_config(task: str, sim: SimConfig | None = None, window: int = 2) -> EngineConfig:
@@ -131,7 +114,7 @@ class RobotTask:
         self.engine_config = engine_config or default_engine_config(name, self.sim_config)
         self.executor = executor
         self.batch_size = batch_size
-        self.schema = schema_for(self.sim_config)
+        self.schema = robot_schema(self.sim_config)
 
     def evaluate(
         self,

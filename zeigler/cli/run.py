@@ -120,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
     from robotsim.controllers import RandomController, ReactiveController
     from zeigler.coevolve import JointController, held_out_seeds
     from zeigler.merge import Representative
-    from zeigler.robot_task import default_engine_config, schema_for
+    from zeigler.robot_schema import robot_schema
+    from zeigler.robot_task import default_engine_config
 
     if args.baseline and args.rules:
         raise ZeiglerError("give rule files or --baseline, not both")
@@ -136,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except SimConfigError as e:
         raise ZeiglerError(str(e)) from None
-    schema = schema_for(sim)
+    schema = robot_schema(sim)
     files = load_rule_files(args.rules, schema) if args.rules else []
     task = args.task
     if task is None:
