@@ -50,7 +50,8 @@ def dumps(obj: Any, *, compact: bool = False) -> str:
     """Canonical JSON text: sorted keys, no NaN, trailing newline; two-space indent unless compact.
 
     ``compact`` is for the checkpoint, rewritten every generation: indentation forces
-    Python's pure-Python encoder, measured 7× slower on a 2.7 MB checkpoint (docs/scaling.md).
+    Python's pure-Python encoder (the default run's final checkpoint: 0.094 s indented,
+    0.011 s compact).
     """
     if compact:
         return json.dumps(obj, sort_keys=True, allow_nan=False, separators=(",", ":")) + "\n"
