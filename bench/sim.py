@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robotsim import ReactiveController, SimConfig, run_episode, run_episodes
+from robotsim import EpisodeStreams, ReactiveController, SimConfig, run_episode, run_episodes
 
 
 @dataclass(slots=True)
@@ -26,8 +26,8 @@ class CountingController:
     inner: ReactiveController
     steps: int = 0
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
-        self.inner.reset(n_episodes, rng)
+    def reset(self, streams: EpisodeStreams) -> None:
+        self.inner.reset(streams)
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         self.steps += int(active.sum())

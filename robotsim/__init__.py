@@ -15,6 +15,7 @@ from robotsim.controllers import (
     BatchFromSingle,
     CircleController,
     Controller,
+    GroupedController,
     RandomController,
     ReactiveController,
     SingleFromBatch,
@@ -22,6 +23,7 @@ from robotsim.controllers import (
 )
 from robotsim.reference import EpisodeResult, run_episode
 from robotsim.render import render_episode, render_gif
+from robotsim.streams import EpisodeStreams
 from robotsim.tasks import TASKS, Failure, Task, get_task, payoff, progress
 from robotsim.world import Scenarios, generate_scenarios, seed_sequences
 
@@ -36,7 +38,9 @@ __all__ = [
     "Controller",
     "EpisodeResult",
     "EpisodeResults",
+    "EpisodeStreams",
     "Failure",
+    "GroupedController",
     "RandomController",
     "ReactiveController",
     "RobotSimEnv",

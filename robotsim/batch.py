@@ -26,8 +26,9 @@ from robotsim.sensors import (
     object_view,
     quantise,
 )
+from robotsim.streams import EpisodeStreams
 from robotsim.tasks import Failure, Task, get_task, payoff, progress
-from robotsim.world import Scenarios, SeedLike, controller_rng, generate_scenarios
+from robotsim.world import Scenarios, SeedLike, generate_scenarios
 
 __all__ = ["BatchSim", "EpisodeResults", "Trajectories", "run_episodes"]
 
@@ -95,13 +96,28 @@ class BatchSim:
     """The state of B episodes stepped together."""
 
     def __init__(
-        self, task: str | Task, scenarios: Scenarios, config: SimConfig, *, record: bool = False
+        self,
+        task: str | Task | Sequence[str | Task],
+        scenarios: Scenarios,
+        config: SimConfig,
+        *,
+        record: bool = False,
     ) -> None:
-        self.task = get_task(task)
         self.config = config
         self.sc = scenarios
         b = scenarios.n_episodes
         self.n = b
+        if isinstance(task, str | Task):
+            self.tasks: tuple[Task, ...] = (get_task(task),) * b
+        else:
+            self.tasks = tuple(get_task(t) for t in task)
+            if len(self.tasks) != b:
+                raise ValueError(f"{len(self.tasks)} tasks for {b} episodes")
+        #: per-episode task flags (episodes of different tasks can share a batch)
+        self.fail_on_collision = np.array([t.fail_on_collision for t in self.tasks], dtype=bool)
+        self.fail_on_loss = np.array([t.fail_on_loss for t in self.tasks], dtype=bool)
+        self.needs_distance = np.array([t.needs_distance for t in self.tasks], dtype=bool)
+        self._any_loss = bool(self.fail_on_loss.any())
         self.grid = PaddedGrid(scenarios.occupancy, config.cell_size)
         self.x = scenarios.robot_start[:, 0].astype(float).copy()
         self.y = scenarios.robot_start[:, 1].astype(float).copy()
@@ -209,10 +225,9 @@ class BatchSim:
             hr = idx[hit]
             self.collision_point[hr, 0] = self.x[hr] + hit_t[hit] * dx[hit]
             self.collision_point[hr, 1] = self.y[hr] + hit_t[hit] * dy[hit]
-            if self.task.fail_on_collision:
-                self._end(hr, Failure.COLLISION, t)
-            else:
-                self.bumps[hr] += 1
+            fails = self.fail_on_collision[hr]
+            self._end(hr[fails], Failure.COLLISION, t)
+            self.bumps[hr[~fails]] += 1
             sp = np.where(hit, 0, sp)
         go = moving & ~hit
         g = idx[go]
@@ -225,8 +240,8 @@ class BatchSim:
         self.max_disp[g] = np.maximum(self.max_disp[g], np.sqrt(ddx * ddx + ddy * ddy))
         self.speed[idx] = sp
         self.t = t + 1
-        if self.task.fail_on_loss:
-            live = idx[self.active[idx]]
+        if self._any_loss:
+            live = idx[self.active[idx] & self.fail_on_loss[idx]]
             which, _ = object_view(
                 self.x[live],
                 self.y[live],
@@ -244,13 +259,21 @@ class BatchSim:
             self.rec_speed[live, t + 1] = self.speed[live]
         if self.t == c.max_step:
             live = np.flatnonzero(self.active)
-            if self.task.needs_distance:
-                short = live[self.max_disp[live] < c.min_distance]
+            short = live[(self.max_disp[live] < c.min_distance) & self.needs_distance[live]]
+            if short.size:
                 self._end(short, Failure.TOO_CLOSE, c.max_step)
                 self.end_step[short] = c.max_step
             live = np.flatnonzero(self.active)
             self.survived[live] = c.max_step
             self.active[live] = False
+
+    def _progress(self) -> np.ndarray:
+        """Each episode's D9 progress under its own task (:func:`robotsim.tasks.progress`)."""
+        out = np.ones(self.n)
+        for task in set(self.tasks):
+            rows = np.array([t == task for t in self.tasks], dtype=bool)
+            out[rows] = progress(self.max_disp[rows], task, self.config)
+        return out
 
     def _end(self, rows: np.ndarray, reason: Failure, n: int) -> None:
         self.active[rows] = False
@@ -281,7 +304,7 @@ class BatchSim:
                 self.survived,
                 success,
                 self.config,
-                progress=progress(self.max_disp, self.task, self.config),
+                progress=self._progress(),
             ),
             success=success,
             steps_survived=self.survived.copy(),
@@ -294,7 +317,7 @@ class BatchSim:
 
 
 def run_episodes(
-    task: str | Task,
+    task: str | Task | Sequence[str | Task],
     controller: BatchController,
     seeds: Sequence[SeedLike],
     config: SimConfig | None = None,
@@ -303,12 +326,14 @@ def run_episodes(
 ) -> EpisodeResults:
     """Run one episode per seed, all in lockstep, with ``controller`` (SPEC §4).
 
-    Episode i's world, object path, robot start and sensor noise come from ``seeds[i]``
-    alone; the controller gets one random stream derived from all the seeds.
+    ``task`` is one task for every episode or one per episode. Episode i's world,
+    object path, robot start, sensor noise and controller stream
+    (:class:`~robotsim.streams.EpisodeStreams`) come from ``seeds[i]`` alone, so an
+    episode's result does not depend on the batch it runs in.
     """
     cfg = config or SimConfig()
     sim = BatchSim(task, generate_scenarios(seeds, cfg), cfg, record=record)
-    controller.reset(sim.n, controller_rng(seeds))
+    controller.reset(EpisodeStreams.from_seeds(seeds))
     while not sim.done:
         obs = sim.observe()
         sim.step(np.asarray(controller.act(obs, sim.active.copy())))

@@ -7,19 +7,21 @@ value) to one action (action name → value). Adapters turn one into the other.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from robotsim.config import ACTION_NAMES, SimConfig, obs_names
+from robotsim.streams import EpisodeStreams
 
 __all__ = [
     "BatchController",
     "BatchFromSingle",
     "CircleController",
     "Controller",
+    "GroupedController",
     "RandomController",
     "ReactiveController",
     "SingleFromBatch",
@@ -31,8 +33,10 @@ __all__ = [
 class BatchController(Protocol):
     """Drives B episodes in lockstep."""
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
-        """Start B fresh episodes; ``rng`` is the controller's own random stream."""
+    def reset(self, streams: EpisodeStreams) -> None:
+        """Start ``len(streams)`` fresh episodes; ``streams[i]`` is episode i's own random
+        stream (draw from it only while episode i is active, so that no result depends
+        on the batch)."""
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """``(B, 2)`` actions for ``(B, n_obs)`` observations; rows with ``~active`` are ignored."""
@@ -55,7 +59,7 @@ class BatchFromSingle:
     controller: Controller
     config: SimConfig = field(default_factory=SimConfig)
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
+    def reset(self, streams: EpisodeStreams) -> None:
         """Nothing to reset: a plain callable keeps no per-episode state here."""
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -78,9 +82,10 @@ class SingleFromBatch:
     controller: BatchController
     config: SimConfig = field(default_factory=SimConfig)
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """Start one fresh episode of the wrapped controller."""
-        self.controller.reset(1, rng)
+    def reset(self, rng: np.random.Generator | EpisodeStreams) -> None:
+        """Start one fresh episode of the wrapped controller (``rng`` is its stream)."""
+        streams = rng if isinstance(rng, EpisodeStreams) else EpisodeStreams.of([rng])
+        self.controller.reset(streams)
 
     def __call__(self, obs: Mapping[str, int]) -> Mapping[str, int]:
         """The wrapped controller's action for one observation."""
@@ -89,23 +94,59 @@ class SingleFromBatch:
         return {n: int(a[0, k]) for k, n in enumerate(ACTION_NAMES)}
 
 
+class GroupedController:
+    """Several controllers in one batch: controller k drives ``sizes[k]`` consecutive rows.
+
+    Lets episodes of different rule sets (and tasks) be stepped together in one
+    lock-step batch; each part sees only its own rows and streams.
+    """
+
+    def __init__(self, parts: Sequence[BatchController], sizes: Sequence[int]) -> None:
+        if len(parts) != len(sizes) or any(n < 0 for n in sizes):
+            raise ValueError("one non-negative size per part")
+        self.parts = tuple(parts)
+        bounds = [0]
+        for n in sizes:
+            bounds.append(bounds[-1] + int(n))
+        self.bounds = tuple(bounds)
+
+    def reset(self, streams: EpisodeStreams) -> None:
+        """Reset every part with its rows' streams."""
+        if len(streams) != self.bounds[-1]:
+            raise ValueError(f"expected {self.bounds[-1]} episodes, got {len(streams)}")
+        for k, part in enumerate(self.parts):
+            part.reset(streams.slice(self.bounds[k], self.bounds[k + 1]))
+
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """Each part's actions on its rows; a part whose episodes all ended is not called."""
+        out = np.zeros((obs.shape[0], 2), dtype=np.int64)
+        for k, part in enumerate(self.parts):
+            lo, hi = self.bounds[k], self.bounds[k + 1]
+            if hi > lo and active[lo:hi].any():
+                out[lo:hi] = part.act(obs[lo:hi], active[lo:hi])
+        return out
+
+
 @dataclass(slots=True)
 class RandomController:
     """Uniformly random actions on the action grid ({-5,0,5} × {-10,0,10})."""
 
     config: SimConfig = field(default_factory=SimConfig)
-    _rng: np.random.Generator | None = None
+    _streams: EpisodeStreams | None = None
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
-        """Keep ``rng`` for the episode's draws."""
-        self._rng = rng
+    def reset(self, streams: EpisodeStreams) -> None:
+        """Keep the episodes' streams for their draws."""
+        self._streams = streams
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        """One random action per row."""
-        if self._rng is None:
+        """One random action per active row, from that episode's own stream (0 elsewhere)."""
+        if self._streams is None:
             raise RuntimeError("RandomController.act called before reset")
         steps = np.array([self.config.change_in_speed, self.config.max_angle_change])
-        return self._rng.integers(-1, 2, size=(obs.shape[0], 2)) * steps
+        out = np.zeros((obs.shape[0], 2), dtype=np.int64)
+        for i in np.flatnonzero(active).tolist():
+            out[i] = self._streams[i].integers(-1, 2, size=2)
+        return out * steps
 
 
 @dataclass(slots=True)
@@ -114,7 +155,7 @@ class StopController:
 
     config: SimConfig = field(default_factory=SimConfig)
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
+    def reset(self, streams: EpisodeStreams) -> None:
         """Stateless."""
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -131,7 +172,7 @@ class CircleController:
     config: SimConfig = field(default_factory=SimConfig)
     speed: int = 5
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
+    def reset(self, streams: EpisodeStreams) -> None:
         """Stateless."""
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -191,7 +232,7 @@ class ReactiveController:
     chase_speed: int = 20
     match_speed: int = 10
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
+    def reset(self, streams: EpisodeStreams) -> None:
         """Stateless."""
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:

@@ -18,8 +18,9 @@ import numpy as np
 
 from robotsim.config import ACTION_NAMES, SimConfig, obs_names
 from robotsim.controllers import BatchController, Controller, SingleFromBatch
+from robotsim.streams import EpisodeStreams
 from robotsim.tasks import Failure, Task, get_task, progress
-from robotsim.world import SeedLike, controller_rng, generate_scenarios
+from robotsim.world import SeedLike, generate_scenarios
 
 __all__ = ["EpisodeResult", "run_episode"]
 
@@ -139,15 +140,15 @@ def run_episode(
 ) -> EpisodeResult:
     """Run one episode with plain Python stepping (SPEC §4); same rules as ``run_episodes``.
 
-    A :class:`BatchController` is wrapped with B = 1 and reset with the random stream
-    ``run_episodes`` would give a batch of this one seed.
+    A :class:`BatchController` is wrapped with B = 1 and reset with the episode's own
+    stream, the one ``run_episodes`` gives this seed in any batch.
     """
     cfg = config or SimConfig()
     tk = get_task(task)
     sc = generate_scenarios([seed], cfg)
     if isinstance(controller, BatchController):
         single: Controller = SingleFromBatch(controller, cfg)
-        controller.reset(1, controller_rng([seed]))
+        controller.reset(EpisodeStreams.from_seeds([seed]))
     else:
         single = controller
     world = _Map(sc.occupancy[0], cfg)

@@ -23,16 +23,19 @@ Semantics (the places the dissertation leaves open):
   satisfied conditions (at least one) form the match set and the strategy
   picks among them; if no rule satisfies any condition, covering. Policy
   ``none``: nothing fires, the default action is sent (for ``explain``).
-- **Covering rules join the current set** of the run (the :class:`BatchInference`
-  or, via :meth:`Engine.add_rules`, the engine) at the end of the step that
-  made them, so a state does not cover twice; within one step, episodes are
-  covered in ascending episode index.
+- **Covering rules join the current set of their episode** (in a
+  :class:`~rulelang.inference.BatchInference`; via :meth:`Engine.add_rules` for
+  an engine used directly) at the end of the step that made them, so a state
+  does not cover twice. Other episodes of a batch never see them: episodes are
+  independent, and a batch can be split or joined without changing any result
+  (docs/fidelity.md, "covering per episode").
 - **Action sequences**: a rule with k > 1 actions performs them on k successive
   steps of its episode; while a sequence is pending the episode makes no new
   match. The rule's firing is counted once, on the step it is chosen.
-- **Random numbers**: per step, with the ``random`` strategy, one uniform per
-  deciding episode (ascending index) is drawn first — ``rng.random(n)`` — and
-  serves the draw at whichever level fires; then covering rules draw their
+- **Random numbers**: each episode draws from its own generator (or, given one
+  generator, all episodes from it in ascending index). Per step, with the
+  ``random`` strategy, one uniform per deciding episode is drawn first and
+  serves the draw at whichever level fires; then a covering rule draws its
   actions (one ``rng.integers`` per action variable, schema order).
 """
 

@@ -8,6 +8,7 @@ episodes at once, looping in Python only over the (few) frozen episodes.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -16,7 +17,13 @@ from rulelang.engine import Decision, Engine
 from rulelang.matcher import Strategy
 from rulelang.trace import Trace, TraceStep
 
-__all__ = ["BatchInference", "InferenceStats"]
+__all__ = ["BatchInference", "EpisodeRngs", "InferenceStats"]
+
+
+class EpisodeRngs(Protocol):
+    """One generator per episode: ``rngs[i]`` is episode i's stream."""
+
+    def __getitem__(self, i: int) -> np.random.Generator: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -28,13 +35,15 @@ class InferenceStats:
     then, in order of first appearance, ``"r0"`` for R0 rules fired by the frozen
     subtask and ``"cover"`` for covering rules. ``firings[p, i]`` is f_ip (how many
     times entry i was chosen in episode p) and ``total[p]`` is tf_p, the sum of the
-    row: every firing is some entry's.
+    row: every firing is some entry's. ``episode[i]`` is the episode a covering
+    rule was made in (and the only one it can fire in); -1 for other entries.
     """
 
     rules: tuple[Rule, ...]
     origin: tuple[str, ...]
     firings: np.ndarray
     total: np.ndarray
+    episode: tuple[int, ...] = ()
 
     @property
     def n_set(self) -> int:
@@ -49,15 +58,20 @@ class InferenceStats:
 class BatchInference:
     """Lock-step inference for ``n_episodes`` episodes (SPEC §3), vectorised with numpy.
 
-    The run owns a copy of the engine, whose current set grows with the covering
-    rules it makes. Episodes without a pending sequence and with a matching rule
-    are decided with one batched matcher call; frozen episodes are resolved one by
-    one (ascending index) through :meth:`Engine.decide`.
+    Episodes are independent: a covering rule joins the current set of the
+    episode that made it (an engine of its own for that episode), and with
+    per-episode generators (``rng`` indexable, e.g. ``robotsim.EpisodeStreams``)
+    every draw of episode i comes from ``rng[i]``. An episode's decisions then do
+    not depend on the other episodes of the batch, so a batch can be split or
+    joined at will. Episodes without a pending sequence and with a matching
+    rule of the shared set are decided with one batched matcher call; the
+    others (covered or frozen) one by one (ascending index) through
+    :meth:`Engine.decide`.
 
     Args:
         engine: the engine to run (not modified).
         n_episodes: B, the number of episodes (rows of the state arrays).
-        rng: the run's generator (random strategy, covering).
+        rng: per-episode generators, or one generator all episodes draw from in turn.
         trace: record a :class:`TraceStep` per step (single-episode runs only).
     """
 
@@ -65,14 +79,19 @@ class BatchInference:
         self,
         engine: Engine,
         n_episodes: int,
-        rng: np.random.Generator,
+        rng: np.random.Generator | EpisodeRngs,
         *,
         trace: bool = False,
     ) -> None:
         if trace and n_episodes != 1:
             raise ValueError("tracing is for single-episode runs (n_episodes == 1)")
         self._engine = engine.copy()
-        self._rng = rng
+        self._shared_rng = rng if isinstance(rng, np.random.Generator) else None
+        self._rngs = rng
+        #: episodes with covering rules: their own engine and engine-index -> entry map
+        self._ep_engine: dict[int, Engine] = {}
+        self._ep_entry: dict[int, np.ndarray] = {}
+        self._entry_episode: list[int] = []
         self.n_episodes = n_episodes
         self._names = engine.schema.sensor_names
         self._action_names = engine.schema.action_names
@@ -96,13 +115,14 @@ class BatchInference:
 
     # ----------------------------------------------------------- entries
 
-    def _new_entry(self, rule: Rule, origin: str) -> int:
+    def _new_entry(self, rule: Rule, origin: str, episode: int = -1) -> int:
         rows = [
             [self._engine.action_of(rule, k)[a] for a in self._action_names]
             for k in range(max(len(rule.actions), 1))
         ]
         self._entries.append(rule)
         self._origin.append(origin)
+        self._entry_episode.append(episode)
         self._steps.append(np.array(rows, dtype=np.int64).reshape(len(rows), -1))
         return len(self._entries) - 1
 
@@ -115,9 +135,20 @@ class BatchInference:
         else:
             self._flat = np.zeros((0, len(self._action_names)), dtype=np.int64)
 
-    def _entry_of(self, d: Decision, covers: list[tuple[Rule, int]]) -> int:
+    def _rng_of(self, episode: int) -> np.random.Generator:
+        if self._shared_rng is not None:
+            return self._shared_rng
+        return self._rngs[episode]  # type: ignore[index]
+
+    def _uniforms(self, eps: np.ndarray) -> np.ndarray:
+        """One U(0,1) per deciding episode (ascending), each from its episode's stream."""
+        if self._shared_rng is not None:
+            return self._shared_rng.random(eps.size)
+        return np.array([self._rngs[int(e)].random() for e in eps], dtype=np.float64)  # type: ignore[index]
+
+    def _entry_of(self, d: Decision, covers: list[tuple[int, Rule, int]], episode: int) -> int:
         if d.source in ("set", "partial"):
-            return int(self._cur_entry[d.winner])
+            return int(self._ep_entry.get(episode, self._cur_entry)[d.winner])
         if d.source == "r0":
             e = self._r0_entry.get(d.winner)
             if e is None:
@@ -125,17 +156,31 @@ class BatchInference:
             return e
         if d.source == "cover":
             assert d.new_rule is not None
-            e = self._new_entry(d.new_rule, "cover")
-            covers.append((d.new_rule, e))
+            e = self._new_entry(d.new_rule, "cover", episode)
+            covers.append((episode, d.new_rule, e))
             return e
         return -1
+
+    def _add_covers(self, covers: list[tuple[int, Rule, int]]) -> None:
+        """Covering rules join their own episode's current set (at the end of the step)."""
+        for ep, rule, e in covers:
+            eng = self._ep_engine.get(ep)
+            if eng is None:
+                eng = self._ep_engine[ep] = self._engine.copy()
+            eng.add_rules([rule])
+            cur = self._ep_entry.get(ep, self._cur_entry)
+            self._ep_entry[ep] = np.concatenate([cur, np.array([e], dtype=np.int64)])
 
     # -------------------------------------------------------------- stepping
 
     @property
     def engine(self) -> Engine:
-        """The run's engine (its current set includes the covering rules made so far)."""
+        """The run's shared engine (the problem space; covering rules are per episode)."""
         return self._engine
+
+    def episode_engine(self, episode: int) -> Engine:
+        """The engine episode ``episode`` decides with (the shared one plus its covers)."""
+        return self._ep_engine.get(episode, self._engine)
 
     @property
     def pending(self) -> np.ndarray:
@@ -179,12 +224,15 @@ class BatchInference:
         if dec.size:
             eng = self._engine
             rnd = eng.config.strategy is Strategy.RANDOM
-            u = self._rng.random(dec.size) if rnd else None
+            u = self._uniforms(dec) if rnd else None
             sub = x[dec]
-            covers: list[tuple[Rule, int]] = []
+            covers: list[tuple[int, Rule, int]] = []
             if self._trace is not None:
-                decision = eng.decide(self._state(sub[0]), self._rng, u=_at(u, 0))
-                ent = np.array([self._entry_of(decision, covers)], dtype=np.int64)
+                ep0 = int(dec[0])
+                decision = self.episode_engine(ep0).decide(
+                    self._state(sub[0]), self._rng_of(ep0), u=_at(u, 0)
+                )
+                ent = np.array([self._entry_of(decision, covers, ep0)], dtype=np.int64)
                 ent_trace = int(ent[0])
             else:
                 if rnd:
@@ -195,19 +243,26 @@ class BatchInference:
                 ent = np.full(dec.size, -1, dtype=np.int64)
                 hit = win >= 0
                 ent[hit] = self._cur_entry[win[hit]]
-                for k in np.flatnonzero(~hit).tolist():
-                    d = eng.decide(self._state(sub[k]), self._rng, u=_at(u, k))
-                    ent[k] = self._entry_of(d, covers)
+                # Episodes with covering rules of their own, and the frozen ones: one by one.
+                own = (
+                    np.isin(dec, np.fromiter(self._ep_engine, np.int64))
+                    if self._ep_engine
+                    else None
+                )
+                slow = ~hit if own is None else (~hit | own)
+                for k in np.flatnonzero(slow).tolist():
+                    ep = int(dec[k])
+                    d = self.episode_engine(ep).decide(
+                        self._state(sub[k]), self._rng_of(ep), u=_at(u, k)
+                    )
+                    ent[k] = self._entry_of(d, covers, ep)
             if len(self._len) != len(self._entries):
                 self._rebuild_tables()
             if len(self._entries) > self._firings.shape[1]:
                 grow = max(len(self._entries), 2 * self._firings.shape[1])
                 self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
             if covers:
-                eng.add_rules([r for r, _ in covers])
-                self._cur_entry = np.concatenate(
-                    [self._cur_entry, np.asarray([e for _, e in covers], dtype=np.int64)]
-                )
+                self._add_covers(covers)
             fired = ent >= 0
             eps = dec[fired]
             e = ent[fired]
@@ -258,7 +313,8 @@ class BatchInference:
                 )
             )
             return
-        matching = tuple(int(self._cur_entry[i]) for i in d.matching)
+        cur = self._ep_entry.get(0, self._cur_entry)
+        matching = tuple(int(cur[i]) for i in d.matching)
         strength = d.rule.strength if d.rule is not None else None
         self._trace.append(
             TraceStep(
@@ -287,6 +343,7 @@ class BatchInference:
             tuple(self._origin),
             self._firings[:, :n].copy(),
             self._total.copy(),
+            tuple(self._entry_episode),
         )
 
     @property

@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 
+from robotsim.streams import EpisodeStreams
 from rulelang.ast import Header, Rule, RuleSet
 from rulelang.errors import ZeiglerError
 from zeigler.config import ZeiglerConfig
@@ -201,7 +202,7 @@ class JointController:
         self.silent = 0
         self._cache: dict[tuple[int, ...], np.ndarray | None] = {}
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
+    def reset(self, streams: EpisodeStreams) -> None:
         """Nothing to reset (the controller is stateless between steps)."""
 
     def _action(self, idx: tuple[int, ...]) -> np.ndarray | None:

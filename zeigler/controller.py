@@ -15,6 +15,7 @@ from rulelang.ast import Rule
 from rulelang.engine import Engine, EngineConfig
 from rulelang.inference import BatchInference, InferenceStats
 from rulelang.schema import Schema
+from robotsim.streams import EpisodeStreams
 
 __all__ = ["RuleController"]
 
@@ -40,9 +41,10 @@ class RuleController:
         self.engine = Engine(rules, schema, r0=tuple(r0), config=engine_config)
         self._run: BatchInference | None = None
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
-        """Start ``n_episodes`` episodes; ``rng`` serves covering and random strategies."""
-        self._run = BatchInference(self.engine, n_episodes, rng)
+    def reset(self, streams: EpisodeStreams) -> None:
+        """Start ``len(streams)`` episodes; episode i's covering and random-strategy draws
+        come from ``streams[i]``, so its result does not depend on the batch."""
+        self._run = BatchInference(self.engine, len(streams), streams)
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """(B, A) actions in ``schema.action_names`` order for (B, S) observations."""

@@ -1,9 +1,12 @@
 """The robot tasks (avoid, track, combined) as a :class:`zeigler.task.Task` (SPEC §4, §5).
 
-Problems are split into fixed batches of ``batch_size`` consecutive seeds; each
-batch runs in lock-step with its own :class:`~zeigler.controller.RuleController`
-(covering rules made in a batch join that batch's rule set), so results depend
-only on the seeds and the batch size, never on the executor or worker count.
+Every problem's result depends only on its seed: the simulator draws an episode's
+world, noise and controller stream from its own seed, and a covering rule serves
+only the episode that made it (``rulelang.inference``). So the problems of many
+evaluations — the species', their re-tests, of different tasks — can be stepped
+together in one lock-step batch (:meth:`RobotTask.evaluate_batch`, issue 7), and
+that batch can be cut into as many equal jobs as there are workers, without
+changing any result.
 """
 
 from __future__ import annotations
@@ -16,14 +19,15 @@ import numpy as np
 
 from robotsim.batch import run_episodes
 from robotsim.config import SimConfig
+from robotsim.controllers import BatchController, GroupedController
 from rulelang.ast import Rule
 from rulelang.engine import CoverConfig, EngineConfig
 from rulelang.schema import Schema
 from zeigler.controller import RuleController
 from zeigler.robot_schema import robot_schema
-from zeigler.task import Evaluation
+from zeigler.task import EvalRequest, Evaluation
 
-__all__ = ["RobotTask", "default_engine_config"]
+__all__ = ["RobotTask", "default_engine_config", "split_evenly"]
 
 #: Internal sensors covering never conditions on (a rule on ``time`` would fire once).
 INTERNAL_SENSORS = ("last_turn", "time", "steps")
@@ -44,46 +48,71 @@ def default_engine_config(task: str, sim: SimConfig | None = None, window: int =
 
 
 @dataclass(frozen=True, slots=True)
-class _BatchResult:
+class _Group:
+    """Some consecutive problems of one request, as shipped in a job."""
+
+    task: str
+    engine_config: EngineConfig
+    rules: tuple[Rule, ...]
+    r0: tuple[Rule, ...]
+    seeds: tuple[np.random.SeedSequence, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class _GroupResult:
     payoff: np.ndarray
     success: np.ndarray
     set_firings: np.ndarray  # (b, n)
-    covers: tuple[Rule, ...]
+    covers: tuple[Rule, ...]  # in (episode, creation) order
     cover_firings: np.ndarray  # (b, k)
     total: np.ndarray
     r0_fired: tuple[int, ...]
 
 
-def _run_batch(
-    job: tuple[
-        str,
-        SimConfig,
-        EngineConfig,
-        Schema,
-        tuple[Rule, ...],
-        tuple[Rule, ...],
-        tuple[np.random.SeedSequence, ...],
-    ],
-) -> _BatchResult:
-    task, sim, engine_config, schema, rules, r0, seeds = job
-    ctl = RuleController(rules, r0, schema, engine_config)
-    res = run_episodes(task, ctl, list(seeds), sim)
-    st = ctl.stats
-    n = len(rules)
-    cover_idx = [i for i, o in enumerate(st.origin) if o == "cover"]
-    r0_fired = []
-    for i, o in enumerate(st.origin):
-        if o == "r0":
-            r0_fired.append(r0.index(st.rules[i]))
-    return _BatchResult(
-        np.asarray(res.payoff, dtype=np.float64),
-        np.asarray(res.success, dtype=bool),
-        st.firings[:, :n],
-        tuple(st.rules[i] for i in cover_idx),
-        st.firings[:, cover_idx],
-        st.total,
-        tuple(r0_fired),
+def _run_job(job: tuple[SimConfig, Schema, tuple[_Group, ...]]) -> tuple[_GroupResult, ...]:
+    """Step every group's problems together in one lock-step batch (one worker's job)."""
+    sim, schema, groups = job
+    ctls = [RuleController(g.rules, g.r0, schema, g.engine_config) for g in groups]
+    sizes = [len(g.seeds) for g in groups]
+    ctl: BatchController = ctls[0] if len(ctls) == 1 else GroupedController(ctls, sizes)
+    res = run_episodes(
+        [g.task for g in groups for _ in g.seeds], ctl, [s for g in groups for s in g.seeds], sim
     )
+    out = []
+    lo = 0
+    for g, c in zip(groups, ctls, strict=True):
+        hi = lo + len(g.seeds)
+        st = c.stats
+        n = len(g.rules)
+        covers = sorted(
+            (i for i, o in enumerate(st.origin) if o == "cover"), key=lambda i: (st.episode[i], i)
+        )
+        r0_fired = sorted({g.r0.index(st.rules[i]) for i, o in enumerate(st.origin) if o == "r0"})
+        out.append(
+            _GroupResult(
+                np.asarray(res.payoff[lo:hi], dtype=np.float64),
+                np.asarray(res.success[lo:hi], dtype=bool),
+                st.firings[:, :n],
+                tuple(st.rules[i] for i in covers),
+                st.firings[:, covers],
+                st.total,
+                tuple(r0_fired),
+            )
+        )
+        lo = hi
+    return tuple(out)
+
+
+def split_evenly(n_items: int, n_parts: int) -> list[range]:
+    """``range(n_items)`` cut into ``n_parts`` consecutive ranges whose sizes differ by <= 1."""
+    n_parts = max(1, min(n_parts, n_items)) if n_items else 1
+    q, r = divmod(n_items, n_parts)
+    out, lo = [], 0
+    for k in range(n_parts):
+        hi = lo + q + (1 if k < r else 0)
+        out.append(range(lo, hi))
+        lo = hi
+    return out
 
 
 class RobotTask:
@@ -93,8 +122,10 @@ class RobotTask:
         name: ``avoid``, ``track`` or ``combined``.
         sim_config: the simulator configuration (default: calibrated defaults).
         engine_config: engine configuration (default: :func:`default_engine_config`).
-        executor: runs the batches (``zeigler.parallel.map_batches``); None = in process.
-        batch_size: problems per batch (fixed, so results do not depend on the workers).
+        executor: runs the jobs (``zeigler.parallel.map_batches``); None = in process.
+        jobs: jobs an evaluation (or a joint batch) is cut into; default: the
+            executor's ``n_workers`` (1 in process). Results do not depend on it.
+        batch_size: at most this many problems in one job (memory bound); None = no bound.
     """
 
     def __init__(
@@ -103,18 +134,27 @@ class RobotTask:
         sim_config: SimConfig | None = None,
         engine_config: EngineConfig | None = None,
         executor: Executor | None = None,
-        batch_size: int = 50,
+        batch_size: int | None = None,
+        jobs: int | None = None,
     ) -> None:
         if name not in ("avoid", "track", "combined"):
             raise ValueError(f"unknown robot task {name!r}")
-        if batch_size < 1:
+        if batch_size is not None and batch_size < 1:
             raise ValueError("batch_size must be >= 1")
+        if jobs is not None and jobs < 1:
+            raise ValueError("jobs must be >= 1")
         self.name = name
         self.sim_config = sim_config or SimConfig()
         self.engine_config = engine_config or default_engine_config(name, self.sim_config)
         self.executor = executor
         self.batch_size = batch_size
+        self.jobs = jobs if jobs is not None else int(getattr(executor, "n_workers", 1) or 1)
         self.schema = robot_schema(self.sim_config)
+
+    @property
+    def batch_key(self) -> object:
+        """Robot tasks with the same simulator and executor are evaluated together."""
+        return ("robot", self.sim_config, id(self.executor), self.jobs, self.batch_size)
 
     def evaluate(
         self,
@@ -123,30 +163,58 @@ class RobotTask:
         seeds: Sequence[np.random.SeedSequence],
     ) -> Evaluation:
         """Run ``rules`` on one episode per seed (SPEC §4); f_ip, tf_p from the engine."""
-        rules_t, r0_t = tuple(rules), tuple(r0)
-        jobs = [
-            (
-                self.name,
-                self.sim_config,
-                self.engine_config,
-                self.schema,
-                rules_t,
-                r0_t,
-                tuple(seeds[lo : lo + self.batch_size]),
-            )
-            for lo in range(0, len(seeds), self.batch_size)
-        ]
+        return self.evaluate_batch([EvalRequest(self, tuple(rules), tuple(r0), tuple(seeds))])[0]
+
+    def evaluate_batch(self, requests: Sequence[EvalRequest]) -> list[Evaluation]:
+        """Evaluate requests of robot tasks sharing this one's ``batch_key`` in one batch.
+
+        All their problems are laid end to end and cut into ``jobs`` near-equal
+        consecutive jobs (more if ``batch_size`` bounds a job); each job is one
+        lock-step simulator batch with a rule controller per request.
+        """
+        owners: list[tuple[int, int]] = []  # (request, problem) per problem, in order
+        for k, r in enumerate(requests):
+            if not isinstance(r.task, RobotTask) or r.task.batch_key != self.batch_key:
+                raise ValueError("evaluate_batch takes requests of tasks with this batch_key")
+            owners.extend((k, p) for p in range(len(r.seeds)))
+        n_jobs = self.jobs
+        if self.batch_size is not None:
+            n_jobs = max(n_jobs, -(-len(owners) // self.batch_size))
+        jobs = []
+        job_owner: list[list[int]] = []  # the request of each group of each job
+        for part in split_evenly(len(owners), n_jobs):
+            groups, who = [], []
+            lo = part.start
+            while lo < part.stop:
+                k, p = owners[lo]
+                r = requests[k]
+                task = r.task
+                assert isinstance(task, RobotTask)
+                take = min(part.stop - lo, len(r.seeds) - p)
+                groups.append(
+                    _Group(task.name, task.engine_config, r.rules, r.r0, r.seeds[p : p + take])
+                )
+                who.append(k)
+                lo += take
+            if groups:
+                jobs.append((self.sim_config, self.schema, tuple(groups)))
+                job_owner.append(who)
         if self.executor is None:
-            parts = [_run_batch(j) for j in jobs]
+            results = [_run_job(j) for j in jobs]
         else:
             from zeigler.parallel import map_batches
 
-            parts = map_batches(self.executor, _run_batch, jobs)
-        return _merge(parts, len(rules_t))
+            results = map_batches(self.executor, _run_job, jobs)
+        pieces: list[list[_GroupResult]] = [[] for _ in requests]
+        for who, res in zip(job_owner, results, strict=True):
+            for k, gr in zip(who, res, strict=True):
+                pieces[k].append(gr)
+        return [_merge(pieces[k], len(r.rules)) for k, r in enumerate(requests)]
 
 
-def _merge(parts: Sequence[_BatchResult], n: int) -> Evaluation:
-    """Join batch results: set columns first, then each batch's covering rules in batch order."""
+def _merge(parts: Sequence[_GroupResult], n: int) -> Evaluation:
+    """Join a request's pieces (in problem order): set columns first, then the covering
+    rules in (episode, creation) order, whatever the jobs were."""
     p = sum(len(b.payoff) for b in parts)
     k = sum(len(b.covers) for b in parts)
     firings = np.zeros((p, n + k), dtype=np.int64)
@@ -158,9 +226,7 @@ def _merge(parts: Sequence[_BatchResult], n: int) -> Evaluation:
         firings[row : row + m, :n] = b.set_firings
         firings[row : row + m, col : col + len(b.covers)] = b.cover_firings
         covers.extend(b.covers)
-        for i in b.r0_fired:
-            if i not in r0_fired:
-                r0_fired.append(i)
+        r0_fired.extend(i for i in b.r0_fired if i not in r0_fired)
         row += m
         col += len(b.covers)
     return Evaluation(
@@ -168,6 +234,6 @@ def _merge(parts: Sequence[_BatchResult], n: int) -> Evaluation:
         firings=firings,
         total=np.concatenate([b.total for b in parts]) if parts else np.zeros(0, np.int64),
         new_rules=tuple(covers),
-        reintroduced=tuple(r0_fired),
+        reintroduced=tuple(sorted(r0_fired)),
         success=np.concatenate([b.success for b in parts]) if parts else np.zeros(0, bool),
     )

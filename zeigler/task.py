@@ -18,7 +18,15 @@ import numpy as np
 from rulelang.ast import Action, Condition, Rule, Setting
 from rulelang.schema import Domain, Schema, Variable
 
-__all__ = ["Evaluation", "PursuitTask", "Task", "episode_payoff", "pursuit_schema"]
+__all__ = [
+    "EvalRequest",
+    "Evaluation",
+    "PursuitTask",
+    "Task",
+    "episode_payoff",
+    "evaluate_requests",
+    "pursuit_schema",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,6 +70,42 @@ class Task(Protocol):
     ) -> Evaluation:
         """Run ``rules`` on one problem per seed; results depend only on the seeds."""
         ...
+
+
+@dataclass(frozen=True, slots=True)
+class EvalRequest:
+    """One evaluation to run: ``task.evaluate(rules, r0, seeds)``."""
+
+    task: Task
+    rules: tuple[Rule, ...]
+    r0: tuple[Rule, ...]
+    seeds: tuple[np.random.SeedSequence, ...]
+
+
+def evaluate_requests(requests: Sequence[EvalRequest]) -> list[Evaluation]:
+    """Run every request; the result list is in request order.
+
+    A task with a ``batch_key`` attribute and an ``evaluate_batch(requests)``
+    method runs all requests whose tasks share that key together (e.g. the robot
+    tasks of one generation in one lock-step simulator batch, issue 7); any
+    other task evaluates its requests one by one. Since every problem's result
+    depends only on its seed, this gives the same evaluations as one by one.
+    """
+    out: list[Evaluation | None] = [None] * len(requests)
+    groups: dict[object, list[int]] = {}
+    for i, r in enumerate(requests):
+        key = getattr(r.task, "batch_key", None)
+        groups.setdefault(("single", i) if key is None else key, []).append(i)
+    for idx in groups.values():
+        task = requests[idx[0]].task
+        batch = getattr(task, "evaluate_batch", None)
+        if batch is not None and getattr(task, "batch_key", None) is not None:
+            evs = batch([requests[i] for i in idx])
+        else:
+            evs = [task.evaluate(requests[i].rules, requests[i].r0, requests[i].seeds) for i in idx]
+        for i, ev in zip(idx, evs, strict=True):
+            out[i] = ev
+    return [ev for ev in out if ev is not None]
 
 
 def episode_payoff(success: bool, steps: int, max_step: int) -> float:

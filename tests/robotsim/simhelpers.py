@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robotsim import Scenarios, SimConfig
+from robotsim import EpisodeStreams, Scenarios, SimConfig
 
 
 def make_scenario(
@@ -42,7 +42,7 @@ class ConstantController:
     def __init__(self, change_in_speed: int = 0, change_in_angle: int = 0) -> None:
         self.action = (change_in_speed, change_in_angle)
 
-    def reset(self, n_episodes: int, rng: np.random.Generator) -> None:
+    def reset(self, streams: EpisodeStreams) -> None:
         """Stateless."""
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:

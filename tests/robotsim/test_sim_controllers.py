@@ -12,6 +12,8 @@ from robotsim import (
     BatchFromSingle,
     CircleController,
     Controller,
+    EpisodeStreams,
+    GroupedController,
     RandomController,
     ReactiveController,
     SimConfig,
@@ -89,7 +91,32 @@ def test_reactive_steers_toward_the_object_and_away_from_walls() -> None:
 
 def test_random_controller_uses_its_stream() -> None:
     c = RandomController()
-    c.reset(4, np.random.default_rng(0))
+    c.reset(EpisodeStreams.from_seeds(range(4)))
     a = c.act(np.zeros((4, 14), dtype=np.int64), np.ones(4, dtype=bool))
-    c.reset(4, np.random.default_rng(0))
+    c.reset(EpisodeStreams.from_seeds(range(4)))
     np.testing.assert_array_equal(a, c.act(np.zeros((4, 14), dtype=np.int64), np.ones(4, bool)))
+
+
+def test_random_controller_episodes_do_not_depend_on_the_batch() -> None:
+    """Episode i draws from its own stream, only while it is active."""
+    seeds = list(range(100, 106))
+    full = run_episodes("avoid", RandomController(), seeds)
+    for lo, hi in ((0, 1), (1, 4), (4, 6)):
+        part = run_episodes("avoid", RandomController(), seeds[lo:hi])
+        np.testing.assert_array_equal(part.payoff, full.payoff[lo:hi])
+        np.testing.assert_array_equal(part.steps_survived, full.steps_survived[lo:hi])
+    one = run_episode("avoid", RandomController(), seeds[3])
+    assert one.steps_survived == full.steps_survived[3]
+
+
+def test_grouped_controller_gives_each_part_its_rows() -> None:
+    """Two controllers (and two tasks) in one batch = each run alone."""
+    seeds = list(range(200, 210))
+    tasks = ["avoid"] * 4 + ["track"] * 6
+    ctl = GroupedController([RandomController(), ReactiveController()], [4, 6])
+    both = run_episodes(tasks, ctl, seeds)
+    a = run_episodes("avoid", RandomController(), seeds[:4])
+    b = run_episodes("track", ReactiveController(), seeds[4:])
+    np.testing.assert_array_equal(both.payoff, np.concatenate([a.payoff, b.payoff]))
+    np.testing.assert_array_equal(both.failure, np.concatenate([a.failure, b.failure]))
+    np.testing.assert_array_equal(both.bumps, np.concatenate([a.bumps, b.bumps]))

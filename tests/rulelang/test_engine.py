@@ -94,7 +94,8 @@ def test_recursion_also_frozen_leads_to_covering() -> None:
     run.step(np.array([row(50, 3, 7)]))  # the covering rule now matches: no second cover
     s = run.stats
     assert s.origin == ("set", "cover") and s.firings.tolist() == [[0, 2]]
-    assert len(run.engine.rules) == 2 and len(eng.rules) == 1
+    assert len(run.episode_engine(0).rules) == 2 and len(run.engine.rules) == 1
+    assert len(eng.rules) == 1
 
 
 def test_depth_bound_zero_skips_the_subtask() -> None:
@@ -347,7 +348,10 @@ def test_firings_sum_to_total_firings(case: Any, seed: int) -> None:
         assert np.array_equal(s.total, decisions)
     else:
         assert (s.total <= decisions).all()
-    assert len(run.engine.rules) == len(rules) + len(run.new_rules)
+    assert len(run.engine.rules) == len(rules)  # covering rules are per episode
+    per_episode = [len(run.episode_engine(e).rules) - len(rules) for e in range(b)]
+    assert sum(per_episode) == len(run.new_rules)
+    assert all(0 <= s.episode[i] < b for i in s.indices("cover"))
 
 
 @settings(max_examples=80, deadline=None)
@@ -359,7 +363,9 @@ def test_decide_and_batch_inference_agree_decision_for_decision(case: Any, seed:
     engine = Engine(rules, schema, r0=r0, config=cfg)
     b = 5
     run = BatchInference(engine, b, rng(seed))
-    mirror, g_mirror = engine.copy(), rng(seed)
+    # The mirror: one engine per episode (covering rules serve their own episode only).
+    mirrors, g_mirror = [engine.copy() for _ in range(b)], rng(seed)
+    own: list[list[int]] = [[] for _ in range(b)]  # global cover ids of each episode
     g_states = rng(seed + 1)
     fired: Counter[tuple[str, int]] = Counter()
     covers: list[Rule] = []
@@ -370,25 +376,27 @@ def test_decide_and_batch_inference_agree_decision_for_decision(case: Any, seed:
         out = run.step(x, active)
         dec = np.flatnonzero(active)
         us = g_mirror.random(dec.size) if cfg.strategy is Strategy.RANDOM and dec.size else None
-        step_covers = []
+        step_covers: list[tuple[int, Rule]] = []
         for k, p in enumerate(dec.tolist()):
             state = dict(zip(schema.sensor_names, x[p].tolist(), strict=True))
-            d = mirror.decide(state, g_mirror, u=None if us is None else float(us[k]))
+            d = mirrors[p].decide(state, g_mirror, u=None if us is None else float(us[k]))
             assert out[p].tolist() == [d.action[a] for a in schema.action_names]
             if d.source in ("set", "partial"):
                 if d.winner < len(rules):
                     fired["set", d.winner] += 1
                 else:
-                    fired["cover", d.winner - len(rules)] += 1
+                    fired["cover", own[p][d.winner - len(rules)]] += 1
             elif d.source == "r0":
                 assert d.rule is not None
                 r0_fired[d.rule] += 1
             elif d.source == "cover":
                 assert d.new_rule is not None
                 fired["cover", len(covers) + len(step_covers)] += 1
-                step_covers.append(d.new_rule)
-        covers += step_covers
-        mirror.add_rules(step_covers)
+                step_covers.append((p, d.new_rule))
+        for p, r in step_covers:
+            own[p].append(len(covers))
+            covers.append(r)
+            mirrors[p].add_rules([r])
         assert (out[~active] == 0).all()
     s = run.stats
     assert list(run.new_rules) == covers

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
+from robotsim.streams import EpisodeStreams
 from rulelang.ast import Action, Condition, Rule, RuleSet, Setting
 from rulelang.printer import format_rule_set
 from zeigler.cli import main
@@ -250,7 +251,8 @@ def test_explain_agrees_with_the_evolution_engine(
     # The engine evolution uses: RuleController -> BatchInference, one step for all states.
     cfg = dataclasses.replace(default_engine_config("combined"), strategy=strategy)
     ctl = RuleController(rules, rules, SCHEMA, cfg)
-    ctl.reset(len(x), np.random.default_rng(seed))
+    g = np.random.default_rng(seed)
+    ctl.reset(EpisodeStreams.of([g] * len(x)))  # one stream, drawn in episode order
     ctl.act(x, np.ones(len(x), dtype=bool))
     stats = ctl.stats
     matched = sum(row["winner_line"] is not None for row in got)

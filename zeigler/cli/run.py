@@ -103,10 +103,10 @@ class _TracedRules:
         self.engine = engine
         self.run: Any = None
 
-    def reset(self, n_episodes: int, rng: Any) -> None:
+    def reset(self, streams: Any) -> None:
         from rulelang.inference import BatchInference
 
-        self.run = BatchInference(self.engine, n_episodes, rng, trace=True)
+        self.run = BatchInference(self.engine, len(streams), streams, trace=True)
 
     def act(self, obs: Any, active: Any) -> Any:
         return self.run.step(obs, active)

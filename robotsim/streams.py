@@ -1,0 +1,75 @@
+"""One random stream per episode for the controller, so no result depends on the batch (SPEC §4).
+
+An episode's world, start, object path and sensor noise come from children 0-3 of
+its seed (:mod:`robotsim.world`); the controller's stream is child 4. A controller
+that draws episode ``i``'s numbers from ``streams[i]`` gives every episode the same
+result whether it runs alone, in a batch of 10 or of 1000, or on another worker.
+Generators are made on first use: most controllers never draw.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["CONTROL_CHILD", "EpisodeStreams"]
+
+#: spawn-key index of the controller's stream among an episode seed's children
+CONTROL_CHILD = 4
+
+
+class EpisodeStreams:
+    """Lazily made per-episode generators; ``streams[i]`` is episode ``i``'s stream.
+
+    Build with :meth:`from_seeds` (the simulator's episodes) or :meth:`of` (given
+    generators, e.g. one for a single episode).
+    """
+
+    __slots__ = ("_gens", "_seqs")
+
+    def __init__(
+        self,
+        seqs: Sequence[np.random.SeedSequence | None],
+        gens: Sequence[np.random.Generator | None] | None = None,
+    ) -> None:
+        self._seqs = list(seqs)
+        self._gens: list[np.random.Generator | None] = (
+            [None] * len(self._seqs) if gens is None else list(gens)
+        )
+        if len(self._gens) != len(self._seqs):
+            raise ValueError("seqs and gens differ in length")
+
+    @classmethod
+    def from_seeds(cls, seeds: Sequence[int | np.random.SeedSequence]) -> EpisodeStreams:
+        """Child :data:`CONTROL_CHILD` of each episode seed (ints become ``SeedSequence(int)``)."""
+        from robotsim.world import seed_sequences
+
+        return cls([control_seed(s) for s in seed_sequences(seeds)])
+
+    @classmethod
+    def of(cls, generators: Sequence[np.random.Generator]) -> EpisodeStreams:
+        """Streams that are the given generators (episode ``i`` draws from ``generators[i]``)."""
+        return cls([None] * len(generators), list(generators))
+
+    def __len__(self) -> int:
+        return len(self._seqs)
+
+    def __getitem__(self, i: int) -> np.random.Generator:
+        g = self._gens[i]
+        if g is None:
+            seq = self._seqs[i]
+            assert seq is not None
+            g = self._gens[i] = np.random.default_rng(seq)
+        return g
+
+    def slice(self, lo: int, hi: int) -> EpisodeStreams:
+        """Episodes ``lo .. hi-1`` as their own streams (generators made so far are shared)."""
+        return EpisodeStreams(self._seqs[lo:hi], self._gens[lo:hi])
+
+
+def control_seed(ss: np.random.SeedSequence) -> np.random.SeedSequence:
+    """The controller's child of an episode seed, without mutating it (unlike ``spawn``)."""
+    return np.random.SeedSequence(
+        ss.entropy, spawn_key=(*ss.spawn_key, CONTROL_CHILD), pool_size=ss.pool_size
+    )
