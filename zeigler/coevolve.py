@@ -60,7 +60,7 @@ from zeigler.merge import (
     rule_key,
 )
 from zeigler.species import COLLABORATION, SpeciesSpec, representative
-from zeigler.task import Task
+from zeigler.task import EvalRequest, Task, evaluate_requests
 
 if TYPE_CHECKING:
     from zeigler.evolve import GenerationReport, Zeigler
@@ -303,6 +303,24 @@ def _default_factory() -> tuple[ZeiglerFactory, ZeiglerLoader]:
     return Zeigler, Zeigler.from_state_dict
 
 
+def run_together(instances: Sequence[Zeigler]) -> list[GenerationReport]:
+    """One generation of each instance, their evaluations batched together (issue 7).
+
+    Every instance's training run is evaluated in one :func:`evaluate_requests`
+    call, then every re-test it asks for in a second; each instance then
+    concludes its generation in order. The result is that of running
+    ``z.step()`` for each in turn: every problem depends only on its seed.
+    """
+    evs = evaluate_requests([z.begin() for z in instances])
+    retests = [z.absorb(ev) for z, ev in zip(instances, evs, strict=True)]
+    flat = evaluate_requests([r for rt in retests for r in rt])
+    out, k = [], 0
+    for z, rt in zip(instances, retests, strict=True):
+        out.append(z.conclude(flat[k : k + len(rt)]))
+        k += len(rt)
+    return out
+
+
 class Coevolution:
     """The coordinator: species Zeiglers, the collaboration Zeigler, merge and feedback.
 
@@ -358,10 +376,11 @@ class Coevolution:
         import time
 
         wall: dict[str, float] = {}
-        reports: list[tuple[str, GenerationReport]] = []
-        for name, z in self.species.items():
-            t0 = time.perf_counter()
-            reports.append((name, z.step()))
+        t0 = time.perf_counter()
+        names = list(self.species)
+        done = run_together([self.species[n] for n in names])
+        reports = list(zip(names, done, strict=True))
+        for name in names:  # the species run in one phase: each gets its wall time
             wall[name] = time.perf_counter() - t0
         self.generation += 1
         if len(self.species) < 2:
@@ -409,11 +428,12 @@ class Coevolution:
         )
         if self.coevo.fitness == "combined":
             combined = self.tasks["combined"]
+            evs = evaluate_requests(
+                [EvalRequest(combined, tuple(r.rules), tuple(r.rules), tuple(seeds)) for r in reps]
+            )
             reps = [
-                dataclasses.replace(
-                    r, fitness=float(np.mean(combined.evaluate(r.rules, r.rules, seeds).payoff))
-                )
-                for r in reps
+                dataclasses.replace(r, fitness=float(np.mean(ev.payoff)))
+                for r, ev in zip(reps, evs, strict=True)
             ]
         states = self.collector.collect(reps, seeds)
         merged = merge_on_states(reps, states)

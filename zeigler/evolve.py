@@ -34,7 +34,7 @@ from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json
 from zeigler.operators import generate_rules, rule_key
 from zeigler.population import initial_population
 from zeigler.selection import select
-from zeigler.task import Evaluation, Task
+from zeigler.task import EvalRequest, Evaluation, Task, evaluate_requests
 from zeigler.weeding import weed
 
 __all__ = ["STATE_FORMAT", "GenerationReport", "Zeigler", "normalised_strengths"]
@@ -83,6 +83,21 @@ class GenerationReport:
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
+
+
+@dataclass(slots=True)
+class _Pending:
+    """A generation between :meth:`Zeigler.begin` and :meth:`Zeigler.conclude`."""
+
+    g: int
+    ids: tuple[int, ...]
+    rules: tuple[Rule, ...]
+    ev: Evaluation | None = None
+    all_ids: tuple[int, ...] = ()
+    all_rules: tuple[Rule, ...] = ()
+    cr: float = 0.0
+    n_covers: int = 0
+    retest: Literal["", "first", "paired"] = ""
 
 
 def normalised_strengths(ratings: dict[int, float]) -> dict[int, float]:
@@ -134,6 +149,7 @@ class Zeigler:
         self._best_sum = 0.0
         self._best_n = 0
         self._mode: Mode = "best"
+        self._pending: _Pending | None = None
 
         population = initial_population(
             seed.rules,
@@ -180,12 +196,29 @@ class Zeigler:
 
     def step(self) -> GenerationReport:
         """Run one full generation (SPEC §5 steps 1-6) and return its report."""
-        cfg = self.config
+        ev = evaluate_requests([self.begin()])[0]
+        retests = self.absorb(ev)
+        return self.conclude(evaluate_requests(retests))
+
+    # A generation in three phases, so that a coordinator can evaluate the requests of
+    # many instances together (zeigler.coevolve): begin -> absorb -> conclude.
+
+    def begin(self) -> EvalRequest:
+        """Phase 1: the request to run the problem space r_g on the generation's problems."""
+        if self._pending is not None:
+            raise RuntimeError(f"{self.name}: generation {self._pending.g} is still open")
         g = self.generation + 1
-        mode = self._mode
         ids, rules = self.space_rules()
-        # 1. attempt every problem
-        ev = self.task.evaluate(rules, self.r0, self.training_seeds(g))
+        self._pending = _Pending(g, ids, rules)
+        return EvalRequest(self.task, rules, self.r0, tuple(self.training_seeds(g)))
+
+    def absorb(self, ev: Evaluation) -> list[EvalRequest]:
+        """Phase 2: credit r_g's rules (SPEC §5 step 2); returns the D10 re-test requests
+        (none, r_g's alone for the first generation, or r_g's and the incumbent's)."""
+        pend = self._pending
+        if pend is None or pend.ev is not None:
+            raise RuntimeError(f"{self.name}: absorb without an open generation")
+        g, ids, rules = pend.g, pend.ids, pend.rules
         self._check(ev, len(rules))
         # covering rules join the master set and the problem space
         cover_ids = tuple(self.master.add(r, g, origin="cover") for r in ev.new_rules)
@@ -196,14 +229,41 @@ class Zeigler:
                 present.add(rule_key(self.r0[k]))
         all_ids = ids + cover_ids
         all_rules = rules + tuple(ev.new_rules)
-        # 2. credit
         c_ig = rule_credit(ev.credit, complexities(all_rules), ev.firings, ev.total)
         f_ig = rule_firings(ev.firings)
         uses = utilization(ev.firings, ev.total).sum(axis=0)
         self.master.record(all_ids, c_ig.tolist(), f_ig.tolist(), uses.tolist())
         cr = rule_set_performance(ev.credit)
+        pend.ev, pend.all_ids, pend.all_rules, pend.cr = ev, all_ids, all_rules, cr
+        pend.n_covers = len(cover_ids)
+        n = self.config.retest_problems
+        seeds = tuple(self.retest_seeds(g))
+        if n and not self.history.entries:
+            pend.retest = "first"
+            return [EvalRequest(self.task, all_rules, self.r0, seeds)]
+        if n and self.history.entries and cr > self.best_cr:
+            pend.retest = "paired"
+            return [
+                EvalRequest(self.task, all_rules, self.r0, seeds),
+                EvalRequest(self.task, self.best.rules, self.r0, seeds),
+            ]
+        return []
+
+    def conclude(self, retests: Sequence[Evaluation]) -> GenerationReport:
+        """Phase 3: best-so-far (D10), weeding, selection of r_{g+1}, new rules (steps 3-6)."""
+        pend = self._pending
+        if pend is None or pend.ev is None:
+            raise RuntimeError(f"{self.name}: conclude before absorb")
+        want = {"": 0, "first": 1, "paired": 2}[pend.retest]
+        if len(retests) != want:
+            raise ValueError(f"{self.name}: {want} re-tests expected, {len(retests)} given")
+        cfg = self.config
+        g, mode, cr, ev = pend.g, self._mode, pend.cr, pend.ev
+        all_ids, all_rules = pend.all_ids, pend.all_rules
         # 3. best-so-far, re-tested on fresh problems (D10)
-        accepted, retest_cr = self._consider(g, cr, all_ids, all_rules)
+        accepted, retest_cr = self._consider(
+            g, cr, all_ids, all_rules, [rule_set_performance(r.credit) for r in retests]
+        )
         # 4. weeding
         weeded: tuple[int, ...] = ()
         if g % cfg.weeding_period == 0:
@@ -237,6 +297,7 @@ class Zeigler:
         self.space_ids = tuple(selected) + tuple(new_ids)
         self._mode = next_mode
         self.generation = g
+        self._pending = None
         return GenerationReport(
             generation=g,
             mode=mode,
@@ -247,7 +308,7 @@ class Zeigler:
             space_size=len(all_rules),
             weeded=len(weeded),
             new_rules=len(new_ids),
-            covering_rules=len(cover_ids),
+            covering_rules=pend.n_covers,
             retest_cr=retest_cr,
             success=None if ev.success is None else float(np.mean(ev.success)),
         )
@@ -270,26 +331,27 @@ class Zeigler:
                 f"{ev.payoff.shape}, total {ev.total.shape}; expected firings {want}"
             )
 
-    def _retest(self, rules: Sequence[Rule], g: int) -> float:
-        ev = self.task.evaluate(rules, self.r0, self.retest_seeds(g))
-        return rule_set_performance(ev.credit)
-
     def _consider(
-        self, g: int, cr: float, ids: tuple[int, ...], rules: tuple[Rule, ...]
+        self,
+        g: int,
+        cr: float,
+        ids: tuple[int, ...],
+        rules: tuple[Rule, ...],
+        retest: Sequence[float],
     ) -> tuple[bool, float | None]:
-        """Accept r_g as best-so-far if it beats it on training and then on a paired re-test."""
+        """Accept r_g as best-so-far if it beats it on training and then on a paired re-test
+        (``retest``: r_g's re-test CR, then the incumbent's, as :meth:`absorb` asked)."""
         n = self.config.retest_problems
         if not self.history.entries:
-            retest = self._retest(rules, g) if n else cr
-            self._accept(g, cr, retest, ids, rules, n)
-            return True, (retest if n else None)
+            first = retest[0] if n else cr
+            self._accept(g, cr, first, ids, rules, n)
+            return True, (first if n else None)
         if not cr > self.best_cr:
             return False, None
         if n == 0:
             self._accept(g, cr, cr, ids, rules, 0)
             return True, None
-        cand = self._retest(rules, g)
-        incumbent = self._retest(self.best.rules, g)
+        cand, incumbent = retest
         if cand > incumbent:
             self._accept(g, cr, cand, ids, rules, n)
             return True, cand
@@ -400,6 +462,7 @@ class Zeigler:
             self._best_sum = float(d["best_sum"])
             self._best_n = int(d["best_n"])
             self.space_ids = tuple(int(i) for i in d["space_ids"])
+            self._pending = None
         except (KeyError, TypeError, ValueError) as e:
             raise ZeiglerError(f"corrupt saved species state: {e}") from e
         for i in self.space_ids:

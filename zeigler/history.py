@@ -55,6 +55,7 @@ class RuleHistory:
 
     def __init__(self, entries: tuple[HistoryEntry, ...] = ()) -> None:
         self._entries: list[HistoryEntry] = list(entries)
+        self._json: list[dict[str, Any]] = []  # to_json() of the entries so far (immutable)
 
     def append(self, entry: HistoryEntry) -> None:
         self._entries.append(entry)
@@ -75,7 +76,9 @@ class RuleHistory:
         return iter(self._entries)
 
     def to_json(self) -> list[dict[str, Any]]:
-        return [e.to_json() for e in self._entries]
+        """Every entry as JSON (entries never change, so each is encoded once)."""
+        self._json.extend(e.to_json() for e in self._entries[len(self._json) :])
+        return list(self._json)
 
     @classmethod
     def from_json(cls, d: list[dict[str, Any]]) -> RuleHistory:

@@ -8,7 +8,7 @@ module also holds the JSON form of rules and rule sets used by checkpoints.
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from rulelang.ast import Action, ActionDecl, Condition, Header, Rule, RuleSet, SensorDecl, Setting
@@ -48,6 +48,8 @@ class MasterRule:
     fired: int = 0
     origin: str = "random"
     use: float = 0.0
+    #: ``rule_to_json(rule)``, kept while ``rule`` is unchanged (checkpoints every generation)
+    rule_json: dict[str, Any] | None = field(default=None, repr=False, compare=False)
 
     @property
     def rating(self) -> float | None:
@@ -67,7 +69,7 @@ class MasterRule:
     def to_json(self) -> dict[str, Any]:
         return {
             "id": self.rule_id,
-            "rule": rule_to_json(self.rule),
+            "rule": self._rule_json(),
             "created": self.created,
             "credit": float(self.credit),
             "selected": self.selected,
@@ -75,6 +77,11 @@ class MasterRule:
             "origin": self.origin,
             "use": float(self.use),
         }
+
+    def _rule_json(self) -> dict[str, Any]:
+        if self.rule_json is None:
+            self.rule_json = rule_to_json(self.rule)
+        return self.rule_json
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> MasterRule:
@@ -158,7 +165,10 @@ class MasterRuleSet:
 
     def set_rule(self, rule_id: int, rule: Rule) -> None:
         """Replace the stored rule value (e.g. with the strength it ran with)."""
-        self._rules[rule_id].rule = rule
+        entry = self._rules[rule_id]
+        if entry.rule is not rule:
+            entry.rule = rule
+            entry.rule_json = None
 
     def ratings(self) -> dict[int, float]:
         """Rating of every rule that has one (|S| >= 1), in id order."""

@@ -1,9 +1,10 @@
 """`zeigler evolve`: evolve species from seed rule files, with their collaboration (SPEC §5, §6).
 
-The run directory gets, after every generation: ``<species>.rule`` (each
-species' best-so-far set), ``collaboration.rule`` (two or more species),
-``checkpoint.json`` (atomic), ``history.jsonl``; ``curves.png`` every few
-generations and at the end; the run's configuration once, at the start.
+The run directory gets, after every generation, ``checkpoint.json`` (atomic) and
+``history.jsonl``; ``<species>.rule`` (each species' best-so-far set) and
+``collaboration.rule`` (two or more species) whenever a best-so-far set changed,
+every 10 generations and at the end; ``curves.png`` at most every 30 s and at the
+end; the run's configuration once, at the start.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import argparse
 import dataclasses
 import signal
 import sys
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
@@ -31,7 +33,11 @@ DEFAULT_SEED = 1
 #: Format tag of the evolve command's configuration and checkpoint.
 CONFIG_VERSION = "zeigler-evolve/1"
 CHECKPOINT_VERSION = "zeigler-evolve-checkpoint/1"
-CURVES_EVERY = 10
+#: curves.png is redrawn at most this often (wall seconds) while a run goes on, and at its end
+CURVES_EVERY_S = 30.0
+#: the rule files are rewritten when a best-so-far set changed, every RULES_EVERY
+#: generations, and at the end (the checkpoint, written every generation, has it all)
+RULES_EVERY = 10
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -273,10 +279,12 @@ class _Curves:
     def __init__(self, where: Callable[[], Path]) -> None:
         self.where = where
         self.unavailable = False
+        self.drawn = time.monotonic()  # the first picture after CURVES_EVERY_S
 
     def draw(self, lines: list[dict[str, Any]]) -> None:
         from zeigler.curves import plot_curves
 
+        self.drawn = time.monotonic()
         if self.unavailable:
             return
         path = self.where()
@@ -287,12 +295,25 @@ class _Curves:
             print(f"warning: no curves.png: {e.message}", file=sys.stderr)
 
 
+def _write_rule_files(rd: Any, co: Any, names: list[str]) -> None:
+    """``<species>.rule`` and ``collaboration.rule``: best-so-far sets with statistics."""
+    from zeigler.coevolve import rule_file_text
+    from zeigler.species import COLLABORATION
+
+    for name in names:
+        rd.write_rule_file(f"{name}.rule", rule_file_text(name, co.species[name]))
+    if co.collaboration is not None:
+        rd.write_rule_file(
+            f"{COLLABORATION}.rule",
+            rule_file_text(COLLABORATION, co.collaboration, provenance=co.provenance),
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     from zeigler.coevolve import (
         Coevolution,
         RobotStateCollector,
         history_lines,
-        rule_file_text,
     )
     from zeigler.display import make_display
     from zeigler.parallel import make_executor
@@ -341,15 +362,6 @@ def run(args: argparse.Namespace) -> int:
                 while co.generation < r.generations and not stop.requested:
                     report = co.step()
                     lines.extend(history_lines(report))
-                    for name in names:
-                        rd.write_rule_file(f"{name}.rule", rule_file_text(name, co.species[name]))
-                    if co.collaboration is not None:
-                        rd.write_rule_file(
-                            f"{COLLABORATION}.rule",
-                            rule_file_text(
-                                COLLABORATION, co.collaboration, provenance=co.provenance
-                            ),
-                        )
                     rd.save_checkpoint(
                         {
                             "version": CHECKPOINT_VERSION,
@@ -357,12 +369,18 @@ def run(args: argparse.Namespace) -> int:
                             "history_lines": lines,
                         }
                     )
-                    if co.generation % CURVES_EVERY == 0:
+                    changed = any(rep.accepted for _, rep in report.species) or (
+                        report.collaboration is not None and report.collaboration.accepted
+                    )
+                    if changed or co.generation % RULES_EVERY == 0:
+                        _write_rule_files(rd, co, names)
+                    if time.monotonic() - curves.drawn >= CURVES_EVERY_S:
                         curves.draw(lines)
                     display.update(report)
             finally:
                 display.stop()
         if lines:
+            _write_rule_files(rd, co, names)
             curves.draw(lines)
     out = sys.stdout
     if stop.requested and co.generation < r.generations:
