@@ -256,6 +256,20 @@ class MergeReport:
     kinds: tuple[tuple[str, int], ...]
     injected: int
 
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "rules": self.rules,
+            "states": self.states,
+            "silent": self.silent,
+            "kinds": [list(k) for k in self.kinds],
+            "injected": self.injected,
+        }
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> MergeReport:
+        kinds = tuple((str(k), int(n)) for k, n in d["kinds"])
+        return cls(int(d["rules"]), int(d["states"]), int(d["silent"]), kinds, int(d["injected"]))
+
 
 @dataclass(frozen=True, slots=True)
 class CoevolutionReport:
@@ -362,6 +376,9 @@ class Coevolution:
         #: collaboration master id -> the species rules it was merged from
         self.provenance: dict[int, tuple[Source, ...]] = {}
         self.generation = 0
+        #: the merge made after the last species generation (reported with the
+        #: collaboration generation that runs on it)
+        self._last_merge: MergeReport | None = None
         if _state is None:
             for i, s in enumerate(self.specs):
                 seq = np.random.SeedSequence(self.seed, spawn_key=(SPECIES_KEY, i))
@@ -372,33 +389,90 @@ class Coevolution:
     # -- one generation
 
     def step(self) -> CoevolutionReport:
-        """One generation of every species, then merge, collaboration and feedback."""
+        """One generation of every species, with the collaboration's pending generation.
+
+        The collaboration runs one generation behind the species (issue 7): its
+        generation g uses the merge made after the species' generation g, and is
+        evaluated in one batch with the species' generation g + 1, which does not
+        depend on it. Then the collaboration concludes and feeds its credit back
+        before the species conclude (weed, select), so the species see exactly
+        the feedback they would see run one after the other. (Feedback is kept
+        apart from a rule's own credit, ``MasterRule.feedback``, so the order of
+        the two sums never matters.) :meth:`finish` runs the last pending
+        collaboration generation alone.
+        """
         import time
 
         wall: dict[str, float] = {}
         t0 = time.perf_counter()
         names = list(self.species)
-        done = run_together([self.species[n] for n in names])
-        reports = list(zip(names, done, strict=True))
-        for name in names:  # the species run in one phase: each gets its wall time
+        collab = self.collaboration if self.collaboration_pending else None
+        zs = ([collab] if collab is not None else []) + [self.species[n] for n in names]
+        before = self._credit_snapshot()
+        evs = evaluate_requests([z.begin() for z in zs])
+        retests = [z.absorb(ev) for z, ev in zip(zs, evs, strict=True)]
+        flat = evaluate_requests([r for rt in retests for r in rt])
+        parts, k = [], 0
+        for rt in retests:
+            parts.append(flat[k : k + len(rt)])
+            k += len(rt)
+        creport: GenerationReport | None = None
+        fed = 0.0
+        merge_before = self._last_merge
+        if collab is not None:
+            creport = collab.conclude(parts.pop(0))
+            fed = self._feedback(before)
+        reports = [
+            (n, self.species[n].conclude(part)) for n, part in zip(names, parts, strict=True)
+        ]
+        for name in names:  # the instances run in one phase: each gets its wall time
             wall[name] = time.perf_counter() - t0
+        if creport is not None:
+            wall[COLLABORATION] = wall[names[0]]
         self.generation += 1
-        if len(self.species) < 2:
-            return CoevolutionReport(self.generation, tuple(reports), None, None, 0.0, wall)
-        t0 = time.perf_counter()
-        changed = any(r.accepted for _, r in reports)
-        merge: MergeReport | None = None
-        if self.collaboration is None or changed or self.coevo.remerge == "every":
-            merge = self._remerge()
-        assert self.collaboration is not None
+        if len(self.species) >= 2:
+            changed = any(r.accepted for _, r in reports)
+            self._last_merge = None
+            if self.collaboration is None or changed or self.coevo.remerge == "every":
+                t1 = time.perf_counter()
+                self._last_merge = self._remerge()
+                wall["merge"] = time.perf_counter() - t1
+        return CoevolutionReport(self.generation, tuple(reports), creport, merge_before, fed, wall)
+
+    @property
+    def last_merge(self) -> MergeReport | None:
+        """The merge made at the end of the last :meth:`step` (None if there was none);
+        it is reported with the collaboration generation that runs on it."""
+        return self._last_merge
+
+    @property
+    def collaboration_pending(self) -> bool:
+        """The collaboration has a generation to run (it is one behind the species)."""
+        c = self.collaboration
+        return c is not None and c.generation < self.generation
+
+    def finish(self) -> CoevolutionReport | None:
+        """Run the collaboration's pending generation alone (end of a run); None if none."""
+        import time
+
         collab = self.collaboration
-        before = {
-            rid: collab.master.get(rid).credit for rid in self.provenance if rid in collab.master
-        }
+        if collab is None or not self.collaboration_pending:
+            return None
+        t0 = time.perf_counter()
+        before = self._credit_snapshot()
         creport = collab.step()
         fed = self._feedback(before)
-        wall[COLLABORATION] = time.perf_counter() - t0
-        return CoevolutionReport(self.generation, tuple(reports), creport, merge, fed, wall)
+        wall = {COLLABORATION: time.perf_counter() - t0}
+        merge, self._last_merge = self._last_merge, None
+        return CoevolutionReport(self.generation, (), creport, merge, fed, wall)
+
+    def _credit_snapshot(self) -> dict[int, float]:
+        collab = self.collaboration
+        if collab is None:
+            return {}
+        return {
+            rid: collab.master.get(rid).credit for rid in self.provenance if rid in collab.master
+        }
 
     def collaboration_config(self) -> ZeiglerConfig:
         """The collaboration's configuration: M, P, P_c scaled (``collaboration_scale``)."""
@@ -568,6 +642,7 @@ class Coevolution:
                 [rid, [[s.species, s.key] for s in srcs]]
                 for rid, srcs in sorted(self.provenance.items())
             ],
+            "last_merge": None if self._last_merge is None else self._last_merge.to_json(),
         }
 
     @classmethod
@@ -606,6 +681,8 @@ class Coevolution:
                 int(rid): tuple(Source(str(sp), int(k)) for sp, k in srcs)
                 for rid, srcs in state.get("provenance", [])
             }
+            last = state.get("last_merge")
+            self._last_merge = None if last is None else MergeReport.from_json(last)
         except (KeyError, TypeError, ValueError) as e:
             raise ZeiglerError(f"the checkpoint is incomplete or damaged ({e!r})") from e
 
@@ -736,11 +813,9 @@ def rule_file_text(
 
 
 def history_lines(report: CoevolutionReport) -> list[dict[str, Any]]:
-    """The history.jsonl lines of one generation: each species, then the collaboration."""
-    out = [
-        report_line(name, r, {"wall_s": round(report.wall_s.get(name, 0.0), 4)})
-        for name, r in report.species
-    ]
+    """The history.jsonl lines of one step: the collaboration's generation (one behind
+    the species, see :meth:`Coevolution.step`), then each species'."""
+    out = []
     if report.collaboration is not None:
         extra: dict[str, Any] = {
             "wall_s": round(report.wall_s.get(COLLABORATION, 0.0), 4),
@@ -753,4 +828,8 @@ def history_lines(report: CoevolutionReport) -> list[dict[str, Any]]:
             extra["merge_kinds"] = dict(report.merge.kinds)
             extra["injected"] = report.merge.injected
         out.append(report_line(COLLABORATION, report.collaboration, extra))
+    out.extend(
+        report_line(name, r, {"wall_s": round(report.wall_s.get(name, 0.0), 4)})
+        for name, r in report.species
+    )
     return out

@@ -192,7 +192,11 @@ class LiveDisplay:
 
     def update(self, report: CoevolutionReport) -> None:
         self.generation = self.timing.done = report.generation
-        self.last = rows(report)
+        # Keep each instance's latest row (the collaboration reports one step later).
+        fresh = {r[0]: r for r in rows(report)}
+        merged = [fresh.pop(r[0], r) for r in self.last]
+        self.last = merged + list(fresh.values())
+        self.last.sort(key=lambda r: r[0] == COLLABORATION)
         self.live.refresh()
 
     def message(self, text: str) -> None:

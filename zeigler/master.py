@@ -48,13 +48,16 @@ class MasterRule:
     fired: int = 0
     origin: str = "random"
     use: float = 0.0
+    #: collaboration credit fed back to the rule (SPEC §6), kept apart from C_i so that
+    #: the two sums do not depend on the order in which they arrive
+    feedback: float = 0.0
     #: ``rule_to_json(rule)``, kept while ``rule`` is unchanged (checkpoints every generation)
     rule_json: dict[str, Any] | None = field(default=None, repr=False, compare=False)
 
     @property
     def rating(self) -> float | None:
         """C_i / |S| (SPEC §5), None for a rule never selected."""
-        return self.credit / self.selected if self.selected else None
+        return (self.credit + self.feedback) / self.selected if self.selected else None
 
     @property
     def utility(self) -> float | None:
@@ -64,7 +67,7 @@ class MasterRule:
         problems it fired in (plus any feedback credit per use): a payoff
         prediction that does not grow with how often the rule fires.
         """
-        return self.credit / self.use if self.use > 0.0 else None
+        return (self.credit + self.feedback) / self.use if self.use > 0.0 else None
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -76,6 +79,7 @@ class MasterRule:
             "fired": self.fired,
             "origin": self.origin,
             "use": float(self.use),
+            "feedback": float(self.feedback),
         }
 
     def _rule_json(self) -> dict[str, Any]:
@@ -94,6 +98,7 @@ class MasterRule:
             int(d["fired"]),
             str(d["origin"]),
             float(d.get("use", 0.0)),
+            float(d.get("feedback", 0.0)),
         )
 
 
@@ -139,10 +144,11 @@ class MasterRuleSet:
         return self._next_id
 
     def add_credit(self, rule_id: int, amount: float) -> None:
-        """Add ``amount`` to C_i (coevolution feedback, SPEC §6); unknown ids are ignored."""
+        """Add ``amount`` of collaboration credit (SPEC §6) to the rule's ``feedback``, which
+        counts in its rating and utility like C_i; unknown ids are ignored."""
         entry = self._rules.get(rule_id)
         if entry is not None:
-            entry.credit += float(amount)
+            entry.feedback += float(amount)
 
     def record(
         self,

@@ -76,9 +76,14 @@ def test_first_generation_seeds_the_collaboration_with_provenance() -> None:
     rep = co.step()
     assert rep.generation == 1 and co.generation == 1
     assert [n for n, _ in rep.species] == ["left", "right"]
-    assert rep.collaboration is not None and rep.merge is not None
+    # The collaboration runs one generation behind: made by the merge, not yet run.
+    assert rep.collaboration is None and co.last_merge is not None and co.collaboration_pending
     assert len(collector.calls) == 1
-    assert co.collaboration is not None
+    assert co.collaboration is not None and co.collaboration.generation == 0
+    fin = co.finish()
+    assert fin is not None and fin.collaboration is not None and fin.merge is not None
+    assert fin.collaboration.generation == 1 and not co.collaboration_pending
+    assert co.finish() is None
     # Every merged rule is in the collaboration's master set with the sources it came from,
     # and each source is a rule id of that species' best-so-far set.
     assert co.provenance
@@ -93,11 +98,14 @@ def test_first_generation_seeds_the_collaboration_with_provenance() -> None:
 def test_remerge_only_when_a_best_so_far_changed() -> None:
     co, collector = make()
     merges = 0
+    previous = None
     for _ in range(6):
         rep = co.step()
         changed = any(r.accepted for _, r in rep.species)
-        assert (rep.merge is not None) == (changed or rep.generation == 1)
-        merges += rep.merge is not None
+        assert (co.last_merge is not None) == (changed or rep.generation == 1)
+        assert rep.merge is previous  # reported with the collaboration generation it fed
+        previous = co.last_merge
+        merges += co.last_merge is not None
     assert len(collector.calls) == merges
 
 
@@ -107,15 +115,16 @@ def test_remerge_reseeds_the_collaborations_next_problem_space() -> None:
     collab = co.collaboration
     assert collab is not None
     ran: list[list[Rule]] = []
-    step = collab.step
+    begin = collab.begin
 
     def spy() -> object:
         ran.append([collab.master.get(i).rule for i in collab.space_ids])
-        return step()
+        return begin()
 
-    collab.step = spy  # type: ignore[method-assign]
-    rep = co.step()
-    assert rep.merge is not None and len(collector.calls) == 2
+    co.step()  # the collaboration's generation 1 runs, then the re-merge of generation 2
+    assert co.last_merge is not None and len(collector.calls) == 2
+    collab.begin = spy  # type: ignore[method-assign]
+    co.finish()  # its generation 2 runs on the re-merged set
     merged = co.merged_set(2)  # the same representatives and merge problems again
     assert [(r.conditions, r.actions, r.strength) for r in ran[0]] == [
         (m.rule.conditions, m.rule.actions, m.rule.strength) for m in merged.rules
@@ -159,10 +168,11 @@ def test_remerge_every_generation_injects_when_not_reseeding() -> None:
     co.step()
     assert co.collaboration is not None
     before = set(co.collaboration.master.ids())
-    rep = co.step()
-    assert len(collector.calls) == 2 and rep.merge is not None
+    co.step()
+    merge = co.last_merge
+    assert len(collector.calls) == 2 and merge is not None
     new = [e for e in co.collaboration.master if e.rule_id not in before and e.origin == "merge"]
-    assert len(new) == rep.merge.injected
+    assert len(new) == merge.injected
     # Injected rules ran (or will run) in the collaboration and carry provenance.
     for e in new:
         assert e.rule_id in co.provenance
@@ -176,16 +186,16 @@ def test_feedback_moves_collaboration_credit_to_the_source_rules() -> None:
     rid, srcs = next(iter(co.provenance.items()))
     # Credit 60 earned by one merged rule this generation; the others earned nothing.
     before = {r: collab.master.get(r).credit for r in co.provenance}
-    collab.master.add_credit(rid, 60.0)
+    collab.master.get(rid).credit += 60.0
     species_before = {
-        (s.species, s.key): co.species[s.species].master.get(s.key).credit for s in srcs
+        (s.species, s.key): co.species[s.species].master.get(s.key).feedback for s in srcs
     }
     fed = co._feedback(before)
     per_species = {s.species for s in srcs}
     assert fed == pytest.approx(60.0 * len(per_species))
     for s in srcs:
         share = 60.0 / sum(1 for t in srcs if t.species == s.species)
-        got = co.species[s.species].master.get(s.key).credit - species_before[(s.species, s.key)]
+        got = co.species[s.species].master.get(s.key).feedback - species_before[(s.species, s.key)]
         assert got == pytest.approx(share)
 
 
@@ -196,7 +206,7 @@ def test_feedback_weight_scales_and_zero_switches_it_off() -> None:
     assert collab is not None
     before = {r: collab.master.get(r).credit for r in co.provenance}
     for r in co.provenance:
-        collab.master.add_credit(r, 10.0)
+        collab.master.get(r).credit += 10.0
     assert co._feedback(before) == 0.0
 
 
@@ -260,8 +270,9 @@ def test_one_species_evolves_alone() -> None:
 
 def test_history_line_is_json_and_named() -> None:
     co, _ = make()
-    rep = co.step()
-    assert rep.collaboration is not None
+    co.step()
+    rep = co.finish()
+    assert rep is not None and rep.collaboration is not None
     line = report_line(COLLABORATION, rep.collaboration, {"wall_s": 0.5})
     assert line["species"] == COLLABORATION and line["generation"] == 1
     assert isinstance(line["cr"], float) and line["wall_s"] == 0.5
@@ -375,8 +386,10 @@ def test_the_collaboration_file_carries_its_r0_as_fallback() -> None:
     co.step()
     assert co.collaboration is not None
     z = co.collaboration
+    co.finish()
     while not fallback_rules(z.best.rules, z.r0) and co.generation < 30:
         co.step()  # until the best-so-far lost some of R0's rules
+        co.finish()
     schema = PursuitTask().schema
     plain = parse(rule_file_text(COLLABORATION, z, fallback=False), schema=schema)
     text = rule_file_text(COLLABORATION, z)

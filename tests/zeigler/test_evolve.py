@@ -182,7 +182,7 @@ def test_feedback_inject_and_bad_states() -> None:
     rid = z.best_rule_ids()[0]
     before = z.master.get(rid).credit
     z.feedback([rid, 10**9], [2.5, 1.0])
-    assert z.master.get(rid).credit == before + 2.5
+    assert z.master.get(rid).feedback == 2.5 and z.master.get(rid).credit == before
     new = z.inject([Rule((Condition("offset", 0, 0),), (Action((Setting("move", 0),)),))])
     assert z.space_ids[-1] == new[0] and z.master.get(new[0]).origin == "merge"
     z.step()

@@ -42,7 +42,8 @@ def test_statistics_and_feedback_credit() -> None:
     assert m.get(a).utility == 5.0 and m.get(b).utility is None  # C_i / Σ u_ip
     m.add_credit(a, 5.0)
     m.add_credit(999, 5.0)  # weeded meanwhile: ignored
-    assert m.get(a).credit == 15.0 and m.get(a).rating == 15.0 and m.get(a).fired == 4
+    assert m.get(a).credit == 10.0 and m.get(a).feedback == 5.0 and m.get(a).fired == 4
+    assert m.get(a).rating == 15.0 and m.get(a).utility == 7.5  # feedback counts like C_i
     assert m.ratings() == {a: 15.0, b: 0.0}
     with pytest.raises(KeyError):
         m.remove([999])

@@ -32,7 +32,7 @@ DEFAULT_GENERATIONS = 100
 DEFAULT_SEED = 1
 #: Format tag of the evolve command's configuration and checkpoint.
 CONFIG_VERSION = "zeigler-evolve/1"
-CHECKPOINT_VERSION = "zeigler-evolve-checkpoint/1"
+CHECKPOINT_VERSION = "zeigler-evolve-checkpoint/2"
 #: curves.png is redrawn at most this often (wall seconds) while a run goes on, and at its end
 CURVES_EVERY_S = 30.0
 #: the rule files are rewritten when a best-so-far set changed, every RULES_EVERY
@@ -295,6 +295,13 @@ class _Curves:
             print(f"warning: no curves.png: {e.message}", file=sys.stderr)
 
 
+def _save(rd: Any, co: Any, lines: list[dict[str, Any]]) -> None:
+    """The checkpoint: the whole coevolution state and every history line so far."""
+    rd.save_checkpoint(
+        {"version": CHECKPOINT_VERSION, "coevolution": co.state_dict(), "history_lines": lines}
+    )
+
+
 def _write_rule_files(rd: Any, co: Any, names: list[str]) -> None:
     """``<species>.rule`` and ``collaboration.rule``: best-so-far sets with statistics."""
     from zeigler.coevolve import rule_file_text
@@ -362,13 +369,7 @@ def run(args: argparse.Namespace) -> int:
                 while co.generation < r.generations and not stop.requested:
                     report = co.step()
                     lines.extend(history_lines(report))
-                    rd.save_checkpoint(
-                        {
-                            "version": CHECKPOINT_VERSION,
-                            "coevolution": co.state_dict(),
-                            "history_lines": lines,
-                        }
-                    )
+                    _save(rd, co, lines)
                     changed = any(rep.accepted for _, rep in report.species) or (
                         report.collaboration is not None and report.collaboration.accepted
                     )
@@ -377,6 +378,11 @@ def run(args: argparse.Namespace) -> int:
                     if time.monotonic() - curves.drawn >= CURVES_EVERY_S:
                         curves.draw(lines)
                     display.update(report)
+                last = co.finish()  # the collaboration's generation that is one behind
+                if last is not None:
+                    lines.extend(history_lines(last))
+                    _save(rd, co, lines)
+                    display.update(last)
             finally:
                 display.stop()
         if lines:
