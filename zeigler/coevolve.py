@@ -630,14 +630,15 @@ class Coevolution:
 
     # -- persistence
 
-    def state_dict(self) -> dict[str, Any]:
-        """The complete JSON-able state (every Zeigler's state, provenance, generation)."""
+    def state_dict(self, *, fragments: bool = False) -> dict[str, Any]:
+        """The complete JSON-able state (every Zeigler's state, provenance, generation);
+        ``fragments`` as in :meth:`Zeigler.state_dict`."""
         return {
             "generation": self.generation,
-            "species": {n: z.state_dict() for n, z in self.species.items()},
+            "species": {n: z.state_dict(fragments=fragments) for n, z in self.species.items()},
             "collaboration": None
             if self.collaboration is None
-            else self.collaboration.state_dict(),
+            else self.collaboration.state_dict(fragments=fragments),
             "provenance": [
                 [rid, [[s.species, s.key] for s in srcs]]
                 for rid, srcs in sorted(self.provenance.items())

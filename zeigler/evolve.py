@@ -222,7 +222,7 @@ class Zeigler:
         self._check(ev, len(rules))
         # covering rules join the master set and the problem space
         cover_ids = tuple(self.master.add(r, g, origin="cover") for r in ev.new_rules)
-        present = {rule_key(e.rule) for e in self.master}
+        present = {rule_key(e.rule) for e in self.master} if ev.reintroduced else set()
         for k in ev.reintroduced:  # R0 rules that got the system out of a frozen state
             if rule_key(self.r0[k]) not in present:
                 self.master.add(self.r0[k], g, origin="r0")
@@ -397,8 +397,12 @@ class Zeigler:
 
     # --- state ----------------------------------------------------------------------------------
 
-    def state_dict(self) -> dict[str, Any]:
-        """The complete state as JSON-able data (big integers as decimal strings)."""
+    def state_dict(self, *, fragments: bool = False) -> dict[str, Any]:
+        """The complete state as JSON-able data (big integers as decimal strings).
+
+        ``fragments``: the master set as a ready :class:`~zeigler.rundir.Fragment` of
+        JSON text (for :func:`zeigler.rundir.dumps`; the checkpoint of every generation).
+        """
         st = self.rng.bit_generator.state
         return {
             "format": STATE_FORMAT,
@@ -416,7 +420,7 @@ class Zeigler:
             },
             "generation": self.generation,
             "mode": self._mode,
-            "master": self.master.to_json(),
+            "master": self.master.to_json_fragment() if fragments else self.master.to_json(),
             "history": self.history.to_json(),
             "best_ids": list(self._best_ids),
             "best_cr": None if math.isinf(self.best_cr) else self.best_cr,

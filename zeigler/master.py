@@ -13,6 +13,7 @@ from typing import Any
 
 from rulelang.ast import Action, ActionDecl, Condition, Header, Rule, RuleSet, SensorDecl, Setting
 from rulelang.errors import ZeiglerError
+from zeigler.rundir import Fragment, canonical
 
 __all__ = [
     "MasterRule",
@@ -53,6 +54,8 @@ class MasterRule:
     feedback: float = 0.0
     #: ``rule_to_json(rule)``, kept while ``rule`` is unchanged (checkpoints every generation)
     rule_json: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    #: canonical JSON text of :meth:`to_json` and the values it was made from
+    _text: tuple[tuple[Any, ...], str] | None = field(default=None, repr=False, compare=False)
 
     @property
     def rating(self) -> float | None:
@@ -81,6 +84,22 @@ class MasterRule:
             "use": float(self.use),
             "feedback": float(self.feedback),
         }
+
+    def to_json_text(self) -> str:
+        """``canonical(self.to_json())``, re-encoded only when the entry changed."""
+        key = (
+            self.rule,
+            self.created,
+            self.credit,
+            self.selected,
+            self.fired,
+            self.origin,
+            self.use,
+            self.feedback,
+        )
+        if self._text is None or self._text[0] != key:
+            self._text = (key, canonical(self.to_json()))
+        return self._text[1]
 
     def _rule_json(self) -> dict[str, Any]:
         if self.rule_json is None:
@@ -187,6 +206,12 @@ class MasterRuleSet:
 
     def to_json(self) -> dict[str, Any]:
         return {"next_id": self._next_id, "rules": [e.to_json() for e in self._rules.values()]}
+
+    def to_json_fragment(self) -> Fragment:
+        """:meth:`to_json` as ready JSON text for a checkpoint, from per-rule cached texts
+        (only the rules that ran or changed since the last call are encoded again)."""
+        rules = ",".join(e.to_json_text() for e in self._rules.values())
+        return Fragment(f'{{"next_id":{self._next_id},"rules":[{rules}]}}')
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> MasterRuleSet:

@@ -26,9 +26,11 @@ from rulelang.errors import ZeiglerError
 
 __all__ = [
     "RUN_FORMAT",
+    "Fragment",
     "RunDirectory",
     "atomic_write_json",
     "atomic_write_text",
+    "canonical",
     "dumps",
     "read_json",
 ]
@@ -46,16 +48,48 @@ def _file_mode() -> int:
 _FILE_MODE = _file_mode()
 
 
+class Fragment:
+    """Ready-made canonical compact JSON text, spliced into :func:`dumps` output as is.
+
+    Lets a large, mostly unchanged part of the checkpoint (master sets, history lines)
+    be encoded from per-item cached texts instead of from scratch every generation.
+    """
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+
+def canonical(obj: Any) -> str:
+    """Compact canonical JSON of ``obj`` (sorted keys, no NaN), without a newline."""
+    return json.dumps(obj, sort_keys=True, allow_nan=False, separators=(",", ":"))
+
+
 def dumps(obj: Any, *, compact: bool = False) -> str:
     """Canonical JSON text: sorted keys, no NaN, trailing newline; two-space indent unless compact.
 
     ``compact`` is for the checkpoint, rewritten every generation: indentation forces
     Python's pure-Python encoder (the default run's final checkpoint: 0.094 s indented,
-    0.011 s compact).
+    0.011 s compact). :class:`Fragment` values are spliced in verbatim (compact only).
     """
-    if compact:
-        return json.dumps(obj, sort_keys=True, allow_nan=False, separators=(",", ":")) + "\n"
-    return json.dumps(obj, sort_keys=True, indent=2, allow_nan=False) + "\n"
+    if not compact:
+        return json.dumps(obj, sort_keys=True, indent=2, allow_nan=False) + "\n"
+    frags: list[str] = []
+
+    def placeholder(o: object) -> str:
+        if not isinstance(o, Fragment):
+            raise TypeError(f"Object of type {type(o).__name__} is not JSON serializable")
+        frags.append(o.text)
+        return f"\x00{nonce}:{len(frags) - 1}\x00"
+
+    nonce = f"fragment {id(frags):x}"  # NULs and an address: no real string looks like it
+    text = json.dumps(
+        obj, sort_keys=True, allow_nan=False, separators=(",", ":"), default=placeholder
+    )
+    for k, frag in enumerate(frags):
+        text = text.replace(f'"\\u0000{nonce}:{k}\\u0000"', frag, 1)
+    return text + "\n"
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
@@ -98,6 +132,9 @@ class RunDirectory:
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        # history lines already encoded (the lines, then their texts): lines only grow
+        self._lines: list[dict[str, Any]] = []
+        self._line_texts: list[str] = []
 
     @property
     def run_file(self) -> Path:
@@ -156,11 +193,28 @@ class RunDirectory:
 
     def save_checkpoint(self, state: dict[str, Any]) -> None:
         """Write the complete state atomically; ``state["history_lines"]``, if present, is
-        also written out as ``history.jsonl`` (after the checkpoint)."""
-        atomic_write_json(self.checkpoint_file, state, compact=True)
+        also written out as ``history.jsonl`` (after the checkpoint).
+
+        Lines already written by an earlier call (the same dict objects, in order)
+        are not encoded again: a run's history grows by a few lines a generation.
+        """
         lines = state.get("history_lines")
-        if lines is not None:
-            self._write_history(lines)
+        if lines is None:
+            atomic_write_json(self.checkpoint_file, state, compact=True)
+            return
+        texts = self._encode_lines(lines)
+        frag = Fragment("[" + ",".join(texts) + "]")
+        atomic_write_json(self.checkpoint_file, {**state, "history_lines": frag}, compact=True)
+        atomic_write_text(self.history_file, "".join(t + "\n" for t in texts))
+
+    def _encode_lines(self, lines: list[dict[str, Any]]) -> list[str]:
+        known = len(self._lines)
+        if len(lines) < known or any(a is not b for a, b in zip(lines, self._lines, strict=False)):
+            self._lines, self._line_texts, known = [], [], 0
+        for line in lines[known:]:
+            self._lines.append(line)
+            self._line_texts.append(canonical(line))
+        return self._line_texts
 
     def load_checkpoint(self) -> dict[str, Any]:
         """The last checkpoint; ``history.jsonl`` is repaired from it if a crash left it stale."""
@@ -209,10 +263,7 @@ class RunDirectory:
 
     @staticmethod
     def _history_text(lines: list[dict[str, Any]]) -> str:
-        return "".join(
-            json.dumps(x, sort_keys=True, allow_nan=False, separators=(",", ":")) + "\n"
-            for x in lines
-        )
+        return "".join(canonical(x) + "\n" for x in lines)
 
     def _write_history(self, lines: list[dict[str, Any]]) -> None:
         atomic_write_text(self.history_file, self._history_text(lines))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from rulelang.ast import Header, RuleSet
 from rulelang.errors import ZeiglerError
 from zeigler.rundir import RunDirectory, atomic_write_text, dumps, read_json
 
@@ -73,3 +74,23 @@ def test_append_history_and_rule_files(tmp_path: Path) -> None:
     for bad in ("../x.rule", "", ".hidden"):
         with pytest.raises(ZeiglerError):
             rd.write_rule_file(bad, "")
+
+
+def test_fragments_give_the_same_checkpoint_text() -> None:
+    """The cached JSON fragments of master sets encode exactly what to_json() would."""
+    import numpy as np
+
+    from zeigler.config import ZeiglerConfig
+    from zeigler.evolve import Zeigler
+    from zeigler.rundir import dumps
+    from zeigler.task import PursuitTask
+
+    task = PursuitTask()
+    seed = RuleSet(task.optimal_rules()[:1], Header("p", "pursuit"))
+    cfg = ZeiglerConfig(max_population=40, problem_space_size=6, problems=8, retest_problems=8)
+    z = Zeigler("p", seed, task, cfg, np.random.SeedSequence(4))
+    for _ in range(3):
+        z.step()
+        z.feedback([z.best_rule_ids()[0]], [1.25])
+        plain = dumps({"s": z.state_dict(), "n": "\x00"}, compact=True)
+        assert dumps({"s": z.state_dict(fragments=True), "n": "\x00"}, compact=True) == plain

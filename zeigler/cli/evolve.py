@@ -298,7 +298,11 @@ class _Curves:
 def _save(rd: Any, co: Any, lines: list[dict[str, Any]]) -> None:
     """The checkpoint: the whole coevolution state and every history line so far."""
     rd.save_checkpoint(
-        {"version": CHECKPOINT_VERSION, "coevolution": co.state_dict(), "history_lines": lines}
+        {
+            "version": CHECKPOINT_VERSION,
+            "coevolution": co.state_dict(fragments=True),
+            "history_lines": lines,
+        }
     )
 
 
