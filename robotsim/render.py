@@ -192,7 +192,7 @@ def render_gif(
         os.close(fd)
         try:
             anim.save(tmp, writer=PillowWriter(fps=fps))
-            os.replace(tmp, target)
+            _publish(tmp, target)
         except BaseException:
             if os.path.exists(tmp):
                 os.unlink(tmp)
@@ -200,6 +200,17 @@ def render_gif(
         return target
     finally:
         plt.close(fig)
+
+
+def _publish(tmp: str, target: Path) -> None:
+    """Move the finished temporary file into place with the mode of a new file (0o666 & ~umask).
+
+    ``mkstemp`` makes its file private (0600); a picture is not.
+    """
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, target)
 
 
 def _traj(results: EpisodeResults) -> Trajectories:
@@ -213,7 +224,7 @@ def _save(fig: Any, target: Path, fmt: str) -> Path:
     os.close(fd)
     try:
         fig.savefig(tmp, format=fmt, bbox_inches="tight")
-        os.replace(tmp, target)
+        _publish(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

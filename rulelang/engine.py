@@ -381,7 +381,8 @@ class Engine:
         others = [i for i in matching if i != w and self._key(rules[i]) == key]
         if strategy is Strategy.SPECIFICITY:
             why = (
-                f"most specific ({len(r.conditions)} conditions, strength {r.strength:g}) "
+                f"most specific ({len(r.conditions)} condition"
+                f"{'' if len(r.conditions) == 1 else 's'}, strength {r.strength:g}) "
                 f"of {n} matching"
             )
         else:

@@ -11,11 +11,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from robotsim.streams import EpisodeStreams
 from rulelang.ast import Rule
 from rulelang.engine import Engine, EngineConfig
 from rulelang.inference import BatchInference, InferenceStats
 from rulelang.schema import Schema
-from robotsim.streams import EpisodeStreams
 
 __all__ = ["RuleController"]
 

@@ -120,7 +120,7 @@ def test_human_output_shows_source_and_reason(rule_file: Path) -> None:
     assert code == 0
     assert "\x1b[" not in out  # not a terminal: no escape codes
     assert "state 1: speed=30 asonar_1=100 asonar_3=220" in out
-    assert f"fires {rule_file}:2" in out and "tie with rule(s) 1 broken by order" in out
+    assert f"fires {rule_file}:2" in out and "tie with rule at line 8 broken by order" in out
     assert "if ((speed is [30])" in out and "# close" not in out
     assert "no rule matches this state" in out
 

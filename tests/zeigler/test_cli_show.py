@@ -67,6 +67,18 @@ def test_a_run_without_a_generation_yet(
     assert "0 of 2 generations done" in capsys.readouterr().out
 
 
+def test_one_planned_generation_in_the_singular(
+    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fresh = tmp_path / "one"
+    fresh.mkdir()
+    cfg = json.loads((run_dir / "config.json").read_text())
+    cfg["config"]["generations"] = 1
+    (fresh / "config.json").write_text(json.dumps(cfg))
+    assert main(["show", str(fresh)]) == 0
+    assert "0 of 1 generation done" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize(
     "case", ["missing", "not-a-run", "other-version", "broken-checkpoint", "half-written-config"]
 )

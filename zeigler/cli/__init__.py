@@ -9,6 +9,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from robotsim.config import SimConfigError
 from robotsim.render import RenderError
@@ -29,7 +30,15 @@ COMMANDS = {
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with a one-line hint (its default), never a traceback."""
+    """argparse that exits 2 with a one-line hint (its default), never a traceback.
+
+    Options must be spelt out: no abbreviations (``--generation`` is not ``--generations``),
+    so a later option cannot change what an existing command line means.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,11 +1,27 @@
-"""Argument types shared by the subcommands: argparse turns their errors into exit 2 with usage."""
+"""Helpers shared by the subcommands: argument types (argparse turns their errors into exit 2
+with usage) and the rich console they print tables on."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-__all__ = ["non_negative", "positive"]
+if TYPE_CHECKING:
+    from rich.console import Console
+
+__all__ = ["PIPE_WIDTH", "non_negative", "output_console", "positive"]
+
+#: Columns of a table written to a pipe or a file: wide lines, no wrapping or cut columns.
+PIPE_WIDTH = 200
+
+
+def output_console() -> Console:
+    """A rich console on stdout: a terminal's own width, else ``PIPE_WIDTH`` columns."""
+    from rich.console import Console
+
+    return Console(file=sys.stdout, width=None if sys.stdout.isatty() else PIPE_WIDTH)
 
 
 def _whole_number_at_least(minimum: int) -> Callable[[str], int]:

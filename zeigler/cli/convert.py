@@ -14,6 +14,7 @@ import argparse
 import re
 import sys
 
+from rulelang.errors import ErrorList, RuleSemanticError, SourceError
 from rulelang.parser import parse_with_comments, read_text
 from rulelang.printer import FileComments, format_rule_set
 from rulelang.table import read_table, to_table
@@ -23,6 +24,25 @@ from zeigler.robot_schema import robot_schema
 HELP = "convert between rule files and the dissertation's rule table"
 
 _MARK = re.compile(r"mark ([*#])")
+#: rulelang.table names a rule that is not a row by its 1-based number.
+_NOT_A_ROW = re.compile(r"^rule \d+ (cannot be a table row: .*)$", re.DOTALL)
+
+
+def _by_line(e: SourceError) -> SourceError:
+    """``rule 3 cannot be a table row`` as ``rule at line 12 …``: rules named by line, as
+    ``zeigler explain`` names them."""
+    m = _NOT_A_ROW.match(e.message)
+    if m is None or e.line < 1:
+        return e
+    return RuleSemanticError(
+        f"rule at line {e.line} {m.group(1)}",
+        file=e.file,
+        line=e.line,
+        column=e.column,
+        source_line=e.source_line,
+        expected=e.expected,
+        hint=e.hint,
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,7 +65,12 @@ def rule_to_table(text: str, file: str) -> str:
         if lines:
             per_rule[i] = tuple(lines)
     fc = FileComments(comments.preamble, per_rule, comments.trailer)
-    return to_table(rs, schema, marks=marks, comments=fc)
+    try:
+        return to_table(rs, schema, marks=marks, comments=fc)
+    except ErrorList as e:
+        raise ErrorList([_by_line(err) for err in e.errors]) from None
+    except SourceError as e:
+        raise _by_line(e) from None
 
 
 def table_to_rule(text: str, file: str) -> str:

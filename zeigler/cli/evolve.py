@@ -295,13 +295,19 @@ class _Curves:
             print(f"warning: no curves.png: {e.message}", file=sys.stderr)
 
 
-def _save(rd: Any, co: Any, lines: list[dict[str, Any]]) -> None:
-    """The checkpoint: the whole coevolution state and every history line so far."""
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def _save(rd: Any, co: Any, lines: list[dict[str, Any]], planned: int) -> None:
+    """The checkpoint: the whole coevolution state, every history line so far, and the
+    generations this invocation runs to (a resume may extend the run's first plan)."""
     rd.save_checkpoint(
         {
             "version": CHECKPOINT_VERSION,
             "coevolution": co.state_dict(fragments=True),
             "history_lines": lines,
+            "planned_generations": planned,
         }
     )
 
@@ -349,10 +355,6 @@ def run(args: argparse.Namespace) -> int:
     stop = _Stop()
     curves = _Curves(lambda: rd.path)
     with make_executor(args.workers, args.scheduler) as pool:
-        if not r.resumed:  # created only once the workers are there
-            rd = RunDirectory.create(
-                rd.path, _run_config(r.species, r.zcfg, r.coevo, r.seed, r.generations, r.sim)
-            )
         executor = None if pool.kind == "serial" else pool
         tasks = {t: RobotTask(t, r.sim, executor=executor) for t in sorted(task_names)}
         collector = RobotStateCollector(r.sim) if len(r.species) > 1 else None
@@ -361,6 +363,10 @@ def run(args: argparse.Namespace) -> int:
         else:
             co = Coevolution.from_state_dict(
                 state, r.species, tasks, r.zcfg, r.coevo, r.seed, collector
+            )
+        if not r.resumed:  # created only once the workers and the species are there
+            rd = RunDirectory.create(
+                rd.path, _run_config(r.species, r.zcfg, r.coevo, r.seed, r.generations, r.sim)
             )
         display = make_display(quiet=args.quiet)
         stop.on_request = lambda: display.message(
@@ -373,7 +379,7 @@ def run(args: argparse.Namespace) -> int:
                 while co.generation < r.generations and not stop.requested:
                     report = co.step()
                     lines.extend(history_lines(report))
-                    _save(rd, co, lines)
+                    _save(rd, co, lines, r.generations)
                     changed = any(rep.accepted for _, rep in report.species) or (
                         report.collaboration is not None and report.collaboration.accepted
                     )
@@ -385,7 +391,7 @@ def run(args: argparse.Namespace) -> int:
                 last = co.finish()  # the collaboration's generation that is one behind
                 if last is not None:
                     lines.extend(history_lines(last))
-                    _save(rd, co, lines)
+                    _save(rd, co, lines, r.generations)
                     display.update(last)
             finally:
                 display.stop()
@@ -399,12 +405,15 @@ def run(args: argparse.Namespace) -> int:
             f"{rd.path}; continue with: zeigler evolve --resume {rd.path}\n"
         )
         return 130
-    out.write(f"{rd.path}: {co.generation} generations\n")
+    out.write(f"{rd.path}: {_count(co.generation, 'generation')}\n")
     for name, z in co.species.items():
-        out.write(f"  {name}: best-so-far CR {z.best_cr:.1f} ({len(z.best.rules)} rules)\n")
+        out.write(
+            f"  {name}: best-so-far CR {z.best_cr:.1f} ({_count(len(z.best.rules), 'rule')})\n"
+        )
     if co.collaboration is not None:
         c = co.collaboration
         out.write(
-            f"  {COLLABORATION}: best-so-far CR {c.best_cr:.1f} ({len(c.best.rules)} rules)\n"
+            f"  {COLLABORATION}: best-so-far CR {c.best_cr:.1f} "
+            f"({_count(len(c.best.rules), 'rule')})\n"
         )
     return 0

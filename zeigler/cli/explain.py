@@ -26,7 +26,16 @@ from rulelang.parser import parse, read_text
 from rulelang.schema import Schema
 from zeigler.robot_schema import robot_schema
 
-__all__ = ["HELP", "add_arguments", "explain_states", "parse_state", "read_states", "run"]
+__all__ = [
+    "HELP",
+    "add_arguments",
+    "explain_states",
+    "parse_state",
+    "read_states",
+    "reason",
+    "rules_at",
+    "run",
+]
 
 HELP = "show which rules match given sensor states and which one fires"
 
@@ -209,6 +218,40 @@ def _line(rule: Rule | None) -> int | None:
     return rule.span.line if rule is not None and rule.span is not None else None
 
 
+def _key(rule: Rule, strategy: Strategy) -> tuple[float, ...]:
+    """What conflict resolution compares (SPEC §3): strength, or specificity then strength."""
+    if strategy is Strategy.SPECIFICITY:
+        return (len(rule.conditions), rule.strength)
+    return (rule.strength,)
+
+
+def rules_at(lines: Sequence[int | None]) -> str:
+    """Rules as the user finds them in the file: ``rule at line 7``, ``rules at lines 7, 9``."""
+    shown = [str(n) if n is not None else "?" for n in lines[:5]]
+    more = ", …" if len(lines) > 5 else ""
+    if len(lines) == 1:
+        return f"rule at line {shown[0]}"
+    return f"rules at lines {', '.join(shown)}{more}"
+
+
+#: How the engine ends a reason with a tie; it names rules by 0-based index.
+_TIE = "; tie with rule(s) "
+
+
+def reason(d: Decision, rules: Sequence[Rule]) -> str:
+    """The engine's reason for ``d``, its tie naming the tied rules by line number."""
+    if not d.tie or d.rule is None:
+        return d.reason
+    key = _key(d.rule, d.strategy)
+    tied = [
+        _line(rules[i]) for i in d.matching if i != d.winner and _key(rules[i], d.strategy) == key
+    ]
+    base = d.reason.split(_TIE, 1)[0]
+    if not tied:
+        return base
+    return f"{base}; tie with {rules_at(tied)} broken by order"
+
+
 def _rule_text(rule: Rule, lines: Sequence[str]) -> str:
     """The rule's source, comments removed, on one line."""
     if rule.span is None:
@@ -231,7 +274,7 @@ def _as_json(
         "matching": list(d.matching),
         "matching_lines": [_line(rules[i]) for i in d.matching],
         "action": dict(d.action) if d.rule is not None else None,
-        "reason": d.reason,
+        "reason": reason(d, rules),
     }
 
 
@@ -252,7 +295,11 @@ def _render(
     if d.rule is None:
         return Group(
             title,
-            Text(f"  no rule matches this state ({len(rules)} rules in {file})", style="red"),
+            Text(
+                f"  no rule matches this state ({len(rules)} rule{'s' if len(rules) != 1 else ''}"
+                f" in {file})",
+                style="red",
+            ),
             Text(""),
         )
     table = Table(box=None, pad_edge=False, show_header=True, header_style="bold")
@@ -276,7 +323,7 @@ def _render(
     if len(d.rule.actions) > 1:
         action += f" (first of a {len(d.rule.actions)}-step sequence)"
     summary = Text(f"  fires {file}:{_line(d.rule)}: ", style="green")
-    summary.append(f"{d.reason}; action {action}", style="")
+    summary.append(f"{reason(d, rules)}; action {action}", style="")
     return Group(title, table, summary, Text(""))
 
 

@@ -14,13 +14,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
 from rulelang.ast import RuleSet
 from rulelang.errors import ZeiglerError
-from zeigler.cli._args import non_negative, positive
+from zeigler.cli._args import non_negative, output_console, positive
 
 HELP = "run rule files (or a baseline) on held-out maps: success rate with a 95% interval"
 
@@ -59,15 +58,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: An interval end this close to 0 or 1 is rounding error of the formula, not information.
+_SNAP = 1e-12
+
+
+def _proportion(x: float) -> float:
+    """``x`` clamped to [0, 1], snapped to 0 or 1 within ``_SNAP``, 12 significant digits."""
+    if x <= _SNAP:
+        return 0.0
+    if x >= 1.0 - _SNAP:
+        return 1.0
+    return float(f"{x:.12g}")
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (95% by default)."""
+    """The Wilson score interval of a binomial proportion (95% by default), within [0, 1].
+
+    All successes give exactly 1.0 as the upper end, none exactly 0.0 as the lower.
+    """
     if n <= 0:
         return 0.0, 1.0
     p = successes / n
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    return _proportion(centre - half), _proportion(centre + half)
 
 
 def _resolve(path: Path) -> Path:
@@ -86,13 +101,19 @@ def _resolve(path: Path) -> Path:
 
 
 def load_rule_files(paths: list[str], schema: Any) -> list[tuple[str, RuleSet]]:
-    """Read and parse rule files (run directories resolved); errors say which file."""
-    from rulelang.loading import load_rule_file
+    """Read and parse rule files (run directories resolved); errors say which file.
+
+    The files drive the robot, so they are checked against ``schema`` itself: a
+    declared sensor or action the robot does not have is an error at its line
+    (``zeigler.species.parse_robot_source``).
+    """
+    from rulelang.parser import read_text
+    from zeigler.species import parse_robot_source
 
     out = []
     for p in paths:
         path = _resolve(Path(p))
-        out.append((str(path), load_rule_file(path, schema)))
+        out.append((str(path), parse_robot_source(read_text(path), str(path), schema)))
     return out
 
 
@@ -195,14 +216,13 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, sort_keys=True))
     else:
+        maps = f"{n} held-out map{'s' if n != 1 else ''}"
         print(
-            f"{label}: task {task}, {n} held-out maps (seed {args.seed}, density "
+            f"{label}: task {task}, {maps} (seed {args.seed}, density "
             f"{sim.obstacle_density:g}): success {100 * rate:.1f}% "
             f"(95% CI {100 * lo:.1f}-{100 * hi:.1f}%), mean payoff {mean_payoff:.3f}"
         )
     if args.trace:
-        from rich.console import Console
-
         from rulelang.engine import Engine
         from rulelang.trace import render_trace
 
@@ -211,5 +231,5 @@ def run(args: argparse.Namespace) -> int:
             Engine(rs.rules, schema, r0=rs.rules, config=default_engine_config(task, sim))
         )
         run_episodes(task, traced, seeds[:1], sim)
-        Console(file=sys.stdout).print(render_trace(traced.run.trace, traced.run.stats.rules))
+        output_console().print(render_trace(traced.run.trace, traced.run.stats.rules))
     return 0

@@ -8,11 +8,11 @@ language), highlighted when the output is a terminal.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 from rulelang.errors import ZeiglerError
+from zeigler.cli._args import output_console
 
 HELP = "summarise a run directory: configuration, generations done, CR per species, best rules"
 
@@ -89,7 +89,6 @@ def _highlight(text: str) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rich.console import Console
     from rich.table import Table
 
     from rulelang.parser import parse
@@ -111,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         )
     lines: list[dict[str, Any]] = []
     generation = 0
+    resumed_plan: Any = None
     if rd.has_checkpoint():
         ck = read_json(rd.checkpoint_file)
         if not isinstance(ck, dict) or ck.get("version") != CHECKPOINT_VERSION:
@@ -121,19 +121,22 @@ def run(args: argparse.Namespace) -> int:
         lines = list(ck.get("history_lines") or [])
         try:
             generation = int(ck["coevolution"]["generation"])
+            resumed_plan = ck.get("planned_generations")  # a resume may extend the plan
         except (KeyError, TypeError, ValueError):
             raise ZeiglerError(f"{rd.checkpoint_file}: no generation count") from None
     try:
         species = [(str(s["name"]), str(s["task"]), str(s["file"])) for s in cfg["species"]]
         z = cfg["zeigler"]
         seed = cfg["seed"]
-        planned = cfg["generations"]
+        planned = int(cfg["generations"])
     except (KeyError, TypeError) as e:
         raise ZeiglerError(f"{rd.run_file}: incomplete run configuration ({e!r})") from None
 
-    # A pipe or file gets wide lines (no wrapping); a terminal its own width.
-    console = Console(file=sys.stdout, width=None if sys.stdout.isatty() else 200)
-    console.print(f"[bold]{rd.path}[/bold]: {generation} of {planned} generations done")
+    if rd.has_checkpoint() and resumed_plan is not None:
+        planned = int(resumed_plan)
+    console = output_console()  # a pipe or file gets wide lines, a terminal its own width
+    plural = "" if planned == 1 else "s"
+    console.print(f"[bold]{rd.path}[/bold]: {generation} of {planned} generation{plural} done")
     console.print(
         f"seed {seed}; model {z.get('model')}; population {z.get('max_population')}; "
         f"problem space {z.get('problem_space_size')}; problems {z.get('problems')} "
