@@ -1,28 +1,24 @@
 """Benchmark: wall time and peak memory of the dissertation's coevolution experiment (issue 7).
 
-Usage: ``.venv/bin/python bench/evolve.py [--generations 5] [--trend 12] [--point-generations 6]
-[--quick] [--json]``
+Usage: ``.venv/bin/python bench/evolve.py [--short 30] [--full 800 | --no-full]
+[--points] [--quick] [--json]``
 
 The experiment (SPEC §6, dissertation 4.4): two species (``rules/avoid.rule``,
 ``rules/track.rule``) and their collaboration, 1024-rule master sets, 800
-generations, MAX_STEP 100, the default number of problems. It takes far longer
-than a benchmark may, so this script
+generations, MAX_STEP 100, the default number of problems. This script
 
 1. runs the **short version** through the real command line, ``zeigler evolve ...
-   --generations G --out <temp dir>``, serially and with ``--workers 2``, in the same
-   run: wall time, peak RSS of the run (its own ``wait4`` rusage, and the sum over
-   the run's process tree sampled from ``/proc``), and ``speedup_workers2``;
-2. measures the **cost of a generation** in process (``zeigler.coevolve.Coevolution``,
-   serial) at several points: the default, and one factor changed at a time —
-   problems, master-set size (rules), problem-space size M (rules run), MAX_STEP —
-   with the robot-steps simulated, and the cost of what the command line writes
-   per generation (checkpoint with its growing history, rule files, a curves plot
-   every 10 generations);
-3. **extrapolates** ``full_run_s``, 800 generations of the default, from those measured
-   points: a straight-line fit of the default's per-generation cost over the
-   generations measured, plus the per-generation writes (which grow with the
-   history), plus the command's fixed start-up cost. The output says so
-   (``full_run_extrapolated: true``).
+   --generations 30 --out <temp dir>``, serially and with ``--workers 2``, alternately
+   twice each in the same run (the best of each is kept: the machine is shared), and
+   checks that both give the same rule files: ``speedup_workers2``;
+2. runs the **full experiment** the same way, ``--generations 800``, serially:
+   ``full_run_s`` (wall), its CPU seconds and peak memory (``peak_rss_mb``: the run's
+   own ``wait4`` rusage and the sum over its process tree sampled from ``/proc``),
+   and the cost per generation along the run (from its ``history.jsonl``);
+3. with ``--points``, measures the **cost of a generation** in process at the default
+   and with one factor changed at a time — problems, master-set size, problem-space
+   size M, MAX_STEP — with the robot-steps simulated, and plain simulator batches of
+   several sizes: how cost grows (docs/scaling.md has the table).
 
 Every figure is also given as a ratio to a reference measured in the same run: one
 plain robotsim step batch (``run_episodes`` of the hand-written reactive controller on
@@ -33,7 +29,6 @@ the default number of combined-task problems). ``--json`` prints one object with
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import os
 import resource
@@ -53,11 +48,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 SEED_FILES = (REPO / "rules" / "avoid.rule", REPO / "rules" / "track.rule")
 FULL_GENERATIONS = 800  # NO_OF_GENERATION (SPEC §6)
-CURVES_EVERY = 10  # zeigler evolve redraws curves.png every 10 generations
-MIN_TREND_POINTS = 6
+SHORT_GENERATIONS = 30
 #: In-process figures are CPU seconds of this process: on a shared machine they are far
 #: steadier than wall time, and equal to it on an idle core (the runs are single-threaded).
-_clock = time.process_time  # fewer measured generations: the per-generation cost is taken as flat
+_clock = time.process_time
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -188,6 +182,7 @@ def cli_run(generations: int, workers: int, extra: tuple[str, ...] = ()) -> dict
         text = log.read_text(encoding="utf-8")
         if proc.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{text}")
+        rules = {p.name: p.read_bytes() for p in sorted(out.glob("*.rule"))}
         per_gen: dict[int, float] = {}
         hist = out / "history.jsonl"
         for line in hist.read_text(encoding="utf-8").splitlines():
@@ -202,13 +197,14 @@ def cli_run(generations: int, workers: int, extra: tuple[str, ...] = ()) -> dict
             "peak_rss_mb": usage.ru_maxrss / 1024.0,  # the run's main process (Linux: KiB)
             "peak_rss_tree_mb": peak_tree,  # all its processes together (sampled)
             "history_wall_s": [round(per_gen[g], 4) for g in sorted(per_gen)],
+            "rule_files": rules,
         }
 
 
 # ------------------------------------------------------------ in-process generation cost
 
 
-def _coevolution(zcfg: Any, sim: Any, seed: int = 1, batch_size: int | None = None) -> Any:
+def _coevolution(zcfg: Any, sim: Any, seed: int = 1) -> Any:
     from zeigler.coevolve import Coevolution, CoevolutionConfig, RobotStateCollector
     from zeigler.robot_schema import robot_schema
     from zeigler.robot_task import RobotTask
@@ -216,10 +212,7 @@ def _coevolution(zcfg: Any, sim: Any, seed: int = 1, batch_size: int | None = No
 
     species = load_species([str(p) for p in SEED_FILES], robot_schema(sim))
     names = sorted({s.task for s in species} | {"combined"})
-    if batch_size is None:
-        tasks = {t: RobotTask(t, sim) for t in names}
-    else:
-        tasks = {t: RobotTask(t, sim, batch_size=batch_size) for t in names}
+    tasks = {t: RobotTask(t, sim) for t in names}
     return Coevolution(species, tasks, zcfg, CoevolutionConfig(), seed, RobotStateCollector(sim))
 
 
@@ -269,13 +262,12 @@ def measure_point(label: str, generations: int, **changes: int) -> tuple[Point, 
     from zeigler.config import ZeiglerConfig
 
     max_step = changes.pop("max_step", 100)
-    batch_size = changes.pop("batch_size", None)
     zcfg = ZeiglerConfig().replace(max_step=max_step, **changes)
     sim = SimConfig(max_step=max_step)
     counter = StepCounter()
     with counter.installed():
         t0 = _clock()
-        co = _coevolution(zcfg, sim, batch_size=batch_size)
+        co = _coevolution(zcfg, sim)
         init = _clock() - t0
         times: list[float] = []
         steps: list[int] = []
@@ -342,7 +334,6 @@ def eval_points(co: Any, quick: bool) -> list[dict[str, Any]]:
                 "problems": problems,
                 "rules": n_rules,
                 "max_step": max_step,
-                "batches": -(-problems // task.batch_size),
                 "evaluate_s": round(best, 4),
                 "ms_per_problem": round(1e3 * best / problems, 3),
                 "robot_steps": counter.steps,
@@ -353,109 +344,23 @@ def eval_points(co: Any, quick: bool) -> list[dict[str, Any]]:
     return out
 
 
-def _history(lines: list[dict[str, Any]], generations: int) -> list[dict[str, Any]]:
-    """``lines`` repeated and renumbered to a history of ``generations`` generations."""
-    per_gen = max(len({line["species"] for line in lines}), 1)
-    out = list(itertools.islice(itertools.cycle(lines), per_gen * generations))
-    return [dict(line, generation=1 + k // per_gen) for k, line in enumerate(out)]
-
-
-def io_costs(co: Any, lines: list[dict[str, Any]], generations_full: int) -> dict[str, float]:
-    """What ``zeigler evolve`` writes per generation, timed on a real state: the checkpoint
-    (now and with a history as long as the full run's), rule files, one curves plot.
-    Wall seconds: the writes wait for the disk (fsync)."""
-    from zeigler.cli.evolve import CHECKPOINT_VERSION
-    from zeigler.coevolve import rule_file_text
-    from zeigler.curves import plot_curves
-    from zeigler.rundir import RunDirectory
-    from zeigler.species import COLLABORATION
-
-    state = co.state_dict()
-    names = list(co.species)
-    n_now = len(lines) // max(int(lines[-1]["generation"]), 1) if lines else 0
-    with tempfile.TemporaryDirectory(prefix="bench-io-") as tmp:
-        rd = RunDirectory.create(Path(tmp) / "run", {"bench": True})
-
-        def save(history: list[dict[str, Any]]) -> float:
-            t0 = time.perf_counter()
-            rd.save_checkpoint(
-                {"version": CHECKPOINT_VERSION, "coevolution": state, "history_lines": history}
+def along_the_run(run: dict[str, Any], buckets: int = 8) -> list[dict[str, Any]]:
+    """Mean wall seconds per generation in consecutive stretches of a run (its history)."""
+    per_gen = run["history_wall_s"]
+    n = len(per_gen)
+    out = []
+    for k in range(buckets):
+        lo, hi = k * n // buckets, (k + 1) * n // buckets
+        if hi > lo:
+            part = per_gen[lo:hi]
+            out.append(
+                {"generations": f"{lo + 1}-{hi}", "wall_s_per_generation": float(np.mean(part))}
             )
-            return time.perf_counter() - t0
-
-        ck_now = min(save(lines[:n_now]) for _ in range(3))
-        full = _history(lines, generations_full)
-        ck_full = min(save(full) for _ in range(2))
-        t0 = time.perf_counter()
-        for n in names:
-            rd.write_rule_file(f"{n}.rule", rule_file_text(n, co.species[n]))
-        if co.collaboration is not None:
-            rd.write_rule_file(
-                f"{COLLABORATION}.rule",
-                rule_file_text(COLLABORATION, co.collaboration, provenance=co.provenance),
-            )
-        rules_s = time.perf_counter() - t0
-        plot_curves(lines, rd.path / "warm.png")  # the matplotlib import, once
-        t0 = time.perf_counter()
-        plot_curves(full, rd.path / "curves.png")
-        plot_s = time.perf_counter() - t0
-    return {
-        "checkpoint_s_first": ck_now,
-        "checkpoint_s_at_full_history": ck_full,
-        "rule_files_s": rules_s,
-        "curves_plot_s": plot_s,
-    }
+    return out
 
 
-# ------------------------------------------------------------------------- extrapolation
-
-
-def extrapolate(
-    base: Point, io: dict[str, float], cli_serial: dict[str, Any], generations: int
-) -> dict[str, Any]:
-    """``full_run_s`` for ``generations`` generations of the default, from measured points."""
-    g = np.arange(1, len(base.gen_s) + 1, dtype=float)
-    y = np.asarray(base.gen_s)
-    later_g, later_y = (g[1:], y[1:]) if len(y) > 2 else (g, y)
-    slope, icpt = 0.0, float(later_y.mean())
-    if len(later_y) >= MIN_TREND_POINTS:
-        fit_slope, fit_icpt = np.polyfit(later_g, later_y, 1)
-        if fit_slope > 0.0:  # a falling trend is not extrapolated to 800 generations
-            slope, icpt = float(fit_slope), float(fit_icpt)
-    gens = np.arange(1, generations + 1, dtype=float)
-    compute = float(y[0] + np.sum(icpt + slope * gens[1:]))
-    compute_flat = float(y[0] + later_y.mean() * (generations - 1))
-    # The checkpoint carries the whole history: its cost grows linearly to the last generation.
-    ck0, ck1 = io["checkpoint_s_first"], io["checkpoint_s_at_full_history"]
-    writes = generations * (0.5 * (ck0 + ck1) + io["rule_files_s"])
-    plots = (generations // CURVES_EVERY + 1) * io["curves_plot_s"]
-    # Fixed cost of the command: its wall time minus what its generations cost in process.
-    n = cli_serial["generations"]
-    in_proc = float(np.sum(y[:n])) + n * (ck0 + io["rule_files_s"])
-    fixed = max(cli_serial["cpu_s"] - in_proc, 0.0)
-    total = fixed + compute + writes + plots
-    load = max(cli_serial["wall_s"] / max(cli_serial["cpu_s"], 1e-9), 1.0)
-    return {
-        "full_run_s": total,
-        "full_run_s_at_measured_load": total * load,
-        "machine_load_factor": load,
-        "full_run_extrapolated": True,
-        "extrapolation": (
-            f"{generations} generations of the default two-species coevolution, from "
-            f"{len(y)} measured generations: per-generation cost {icpt:.3f} s + "
-            f"{slope:.5f} s x generation (least squares over generations 2..{len(y)}; "
-            f"flat when falling or fewer than {MIN_TREND_POINTS} points), plus measured "
-            "per-generation writes "
-            "(checkpoint growing with the history, rule files, a curves plot every "
-            f"{CURVES_EVERY}) and the command's fixed start-up cost; CPU seconds, i.e. the "
-            "wall time on an idle core"
-        ),
-        "full_run_s_flat": fixed + compute_flat + writes + plots,
-        "compute_s": compute,
-        "writes_s": writes + plots,
-        "fixed_s": fixed,
-        "per_generation_fit": {"intercept_s": icpt, "slope_s_per_generation": slope},
-    }
+def _public(run: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in run.items() if k not in ("rule_files", "history_wall_s")}
 
 
 # --------------------------------------------------------------------------------- main
@@ -465,131 +370,104 @@ def _print_table(res: dict[str, Any]) -> None:
     ref = res["reference"]
     print(
         f"reference: one plain robotsim step batch ({ref['problems']} combined problems, "
-        f"reactive controller) {ref['batch_s'] * 1e3:.1f} ms, "
+        f"reactive controller) {ref['batch_s'] * 1e3:.1f} ms CPU, "
         f"{ref['us_per_robot_step']:.1f} us per robot-step"
     )
-    print("plain simulator batches (reactive controller, combined task, one batch each, CPU):")
-    for r in res["simulator_points"]:
-        print(
-            f"  problems {r['problems']:>4}  MAX_STEP {r['max_step']:>3}  "
-            f"{r['batch_s'] * 1e3:7.1f} ms"
-            f"  ({r['batch_over_ref']:.2f} x ref)  {r['robot_steps']:>6} robot-steps"
-            f"  {r['us_per_robot_step']:.1f} us/step"
-        )
-    print("\nshort version through `zeigler evolve` (same run):")
+    print(f"\nshort version ({res['short_generations']} generations) through `zeigler evolve`:")
     for run in res["short"]:
         print(
-            f"  workers={run['workers']}  {run['generations']} generations  "
-            f"{run['wall_s']:.2f} s wall, {run['cpu_s']:.2f} s CPU of the main process "
-            f"({run['wall_s'] / ref['batch_s']:.0f} x ref)  "
-            f"peak RSS {run['peak_rss_mb']:.0f} MB (process tree {run['peak_rss_tree_mb']:.0f} MB)"
+            f"  workers={run['workers']}  {run['wall_s']:.2f} s wall "
+            f"({run['wall_s'] / ref['batch_s']:.0f} x ref), {run['cpu_s']:.2f} s CPU of the "
+            f"main process, peak RSS {run['peak_rss_mb']:.0f} MB "
+            f"(process tree {run['peak_rss_tree_mb']:.0f} MB)"
         )
-    print(f"  speedup --workers 2: {res['speedup_workers2']:.2f}")
-    print("\ncost of one generation (two species + collaboration), in process, serial, CPU s:")
-    hdr = (
-        f"  {'point':<14}{'problems':>9}{'master':>8}{'M':>5}{'steps':>6}"
-        f"{'s/gen':>8}{'x ref':>7}{'robot-steps':>13}{'us/step':>9}"
-    )
-    print(hdr)
-    for p in res["points"]:
+    same = "identical" if res["workers_same_results"] else "DIFFERENT"
+    print(f"  speedup --workers 2: {res['speedup_workers2']:.2f} (rule files {same})")
+    full = res.get("full")
+    if full is not None:
         print(
-            f"  {p['label']:<14}{p['problems']:>9}{p['population']:>8}{p['problem_space']:>5}"
-            f"{p['max_step']:>6}{p['generation_s']:>8.3f}{p['generation_over_ref']:>7.1f}"
-            f"{p['robot_steps_per_generation']:>13}{p['us_per_robot_step']:>9.1f}"
+            f"\nfull experiment ({full['generations']} generations, serial), measured: "
+            f"{full['wall_s']:.1f} s wall ({full['wall_s'] / ref['batch_s']:.0f} x ref), "
+            f"{full['cpu_s']:.1f} s CPU, peak RSS {full['peak_rss_mb']:.0f} MB "
+            f"(tree {full['peak_rss_tree_mb']:.0f} MB)"
         )
-    print("\ncost of one evaluation (RobotTask.evaluate, combined task, collaboration's best set):")
-    print(
-        f"  {'problems':>9}{'rules':>7}{'steps':>6}{'batches':>8}{'s':>8}{'x ref':>7}"
-        f"{'ms/problem':>11}{'robot-steps':>13}{'us/step':>9}"
-    )
-    for e in res["evaluation_points"]:
+        for b in res["full_along_the_run"]:
+            print(
+                f"  generations {b['generations']:>9}: {b['wall_s_per_generation']:.3f} s "
+                "per generation (history wall_s)"
+            )
+    if res.get("points"):
+        print("\nplain simulator batches (reactive controller, combined task, CPU):")
+        for r in res["simulator_points"]:
+            print(
+                f"  problems {r['problems']:>4}  MAX_STEP {r['max_step']:>3}  "
+                f"{r['batch_s'] * 1e3:7.1f} ms  ({r['batch_over_ref']:.2f} x ref)  "
+                f"{r['robot_steps']:>6} robot-steps  {r['us_per_robot_step']:.1f} us/step"
+            )
+        print("\ncost of one generation (two species + collaboration), in process, CPU s:")
         print(
-            f"  {e['problems']:>9}{e['rules']:>7}{e['max_step']:>6}{e['batches']:>8}"
-            f"{e['evaluate_s']:>8.3f}{e['evaluate_over_ref']:>7.2f}{e['ms_per_problem']:>11.2f}"
-            f"{e['robot_steps']:>13}{e['us_per_robot_step']:>9.1f}"
+            f"  {'point':<12}{'problems':>9}{'master':>8}{'M':>5}{'steps':>6}"
+            f"{'s/gen':>8}{'x ref':>7}{'robot-steps':>13}{'us/step':>9}"
         )
-    io = res["writes"]
-    print(
-        "\nper-generation writes of `zeigler evolve`: checkpoint "
-        f"{io['checkpoint_s_first']:.3f} s (with an {FULL_GENERATIONS}-generation history "
-        f"{io['checkpoint_s_at_full_history']:.3f} s)"
-        f", rule files {io['rule_files_s']:.3f} s, curves plot {io['curves_plot_s']:.3f} s "
-        f"every {CURVES_EVERY}"
-    )
-    ex = res["extrapolation"]
-    print(
-        f"\nfull experiment ({FULL_GENERATIONS} generations), EXTRAPOLATED from the points above: "
-        f"{res['full_run_s']:.0f} s = {res['full_run_s'] / 60:.1f} min "
-        f"(flat per-generation cost: {ex['full_run_s_flat'] / 60:.1f} min; "
-        f"{res['full_run_s'] / ref['batch_s']:.0f} x ref)"
-    )
-    print(f"  {ex['extrapolation']}")
-    print(
-        f"  at this run's machine load (wall/CPU {ex['machine_load_factor']:.2f}): "
-        f"{ex['full_run_s_at_measured_load'] / 60:.1f} min wall"
-    )
-    print(f"peak RSS: {res['peak_rss_mb']:.0f} MB")
+        for p in res["points"]:
+            print(
+                f"  {p['label']:<12}{p['problems']:>9}{p['population']:>8}"
+                f"{p['problem_space']:>5}{p['max_step']:>6}{p['generation_s']:>8.3f}"
+                f"{p['generation_over_ref']:>7.1f}{p['robot_steps_per_generation']:>13}"
+                f"{p['us_per_robot_step']:>9.1f}"
+            )
+        print("\ncost of one evaluation (RobotTask.evaluate, combined task, a collaboration set):")
+        print(
+            f"  {'problems':>9}{'rules':>7}{'steps':>6}{'s':>8}{'x ref':>7}"
+            f"{'ms/problem':>11}{'robot-steps':>13}{'us/step':>9}"
+        )
+        for e in res["evaluation_points"]:
+            print(
+                f"  {e['problems']:>9}{e['rules']:>7}{e['max_step']:>6}"
+                f"{e['evaluate_s']:>8.3f}{e['evaluate_over_ref']:>7.2f}"
+                f"{e['ms_per_problem']:>11.2f}{e['robot_steps']:>13}{e['us_per_robot_step']:>9.1f}"
+            )
+    print(f"\npeak RSS: {res['peak_rss_mb']:.0f} MB")
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--generations", type=int, default=5, help="short version's generations (5)")
-    p.add_argument("--trend", type=int, default=12, help="generations of the default point (12)")
     p.add_argument(
-        "--point-generations", type=int, default=6, help="generations of every other point (6)"
+        "--short", type=int, default=SHORT_GENERATIONS, help="short version's generations (30)"
     )
+    p.add_argument(
+        "--full", type=int, default=FULL_GENERATIONS, help="full experiment's generations (800)"
+    )
+    p.add_argument("--no-full", action="store_true", help="skip the full experiment")
+    p.add_argument("--points", action="store_true", help="also measure the cost table's points")
+    p.add_argument("--point-generations", type=int, default=8, help="generations per point (8)")
     p.add_argument("--quick", action="store_true", help="a tiny run (checks that it works)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     args = p.parse_args(argv)
     if args.quick:
-        args.generations, args.trend, args.point_generations = 2, 3, 2
+        args.short, args.full, args.point_generations = 2, 3, 2
     from zeigler.config import ZeiglerConfig
 
     default = ZeiglerConfig()
     problems = default.problems
     ref = reference(problems, 5)
-    sim_grid = [(problems // 2, 100), (2 * problems, 100), (4 * problems, 100)]
-    sim_grid += [(problems, 50), (problems, 200)]
-    sim_points = [ref] + [
-        reference(p, 2, m) for p, m in (sim_grid[1:2] if args.quick else sim_grid)
-    ]
-    short = [cli_run(args.generations, w) for w in (1, 2)]
-    base, base_co = measure_point("default", args.trend)
-    pg = args.point_generations
-    variants: list[tuple[str, dict[str, int]]] = [
-        ("problems/2", {"problems": max(problems // 2, 1)}),
-        ("problems*2", {"problems": 2 * problems}),
-        ("master/4", {"max_population": default.max_population // 4}),
-        ("master*2", {"max_population": 2 * default.max_population}),
-        ("M/2", {"problem_space_size": max(default.problem_space_size // 2, 1)}),
-        ("M*2", {"problem_space_size": 2 * default.problem_space_size}),
-        ("steps/2", {"max_step": 50}),
-        ("steps*2", {"max_step": 200}),
-        # not a scaling factor: every evaluation in one lock-step batch (results differ,
-        # as covering rules join their batch's rule set) - what batching is worth
-        ("one-batch", {"batch_size": 10_000}),
-    ]
-    if args.quick:
-        variants = [v for v in variants if v[0] in ("problems*2", "steps*2")]
-    points = [base] + [measure_point(label, pg, **ch)[0] for label, ch in variants]
-    io = io_costs(base_co, base.lines, FULL_GENERATIONS)
-    evals = eval_points(base_co, args.quick)
-    ex = extrapolate(base, io, short[0], FULL_GENERATIONS)
-    self_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    children_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
-    peak = max(
-        [self_mb, children_mb]
-        + [r["peak_rss_mb"] for r in short]
-        + [r["peak_rss_tree_mb"] for r in short]
-    )
+    # Alternate serial and --workers 2 twice; keep the best of each (a shared machine).
+    runs = {1: [], 2: []}  # type: dict[int, list[dict[str, Any]]]
+    for _ in range(1 if args.quick else 2):
+        for w in (1, 2):
+            runs[w].append(cli_run(args.short, w))
+    short = [min(runs[w], key=lambda r: r["wall_s"]) for w in (1, 2)]
+    same = all(r["rule_files"] == runs[1][0]["rule_files"] for r in runs[1] + runs[2])
     res: dict[str, Any] = {
-        "full_run_s": ex["full_run_s"],
-        "full_run_extrapolated": True,
-        "peak_rss_mb": peak,
+        "full_run_s": None,
+        "full_run_extrapolated": False,
+        "peak_rss_mb": 0.0,
         "speedup_workers2": short[0]["wall_s"] / short[1]["wall_s"],
+        "workers_same_results": same,
+        "short_generations": args.short,
         "experiment": {
             "species": [p.name for p in SEED_FILES],
-            "generations": FULL_GENERATIONS,
+            "generations": args.full,
             "max_population": default.max_population,
             "problems": problems,
             "retest_problems": default.retest_problems,
@@ -597,29 +475,61 @@ def main(argv: list[str] | None = None) -> int:
             "max_step": default.max_step,
         },
         "reference": ref,
-        "simulator_points": [
+        "short": [_public(r) for r in short],
+        "short_all_wall_s": {str(w): [r["wall_s"] for r in runs[w]] for w in (1, 2)},
+    }
+    peaks = [r["peak_rss_mb"] for r in short] + [r["peak_rss_tree_mb"] for r in short]
+    if not args.no_full:
+        full = cli_run(args.full, 1)
+        res["full"] = _public(full)
+        res["full_run_s"] = full["wall_s"]
+        res["full_run_cpu_s"] = full["cpu_s"]
+        res["full_along_the_run"] = along_the_run(full)
+        peaks += [full["peak_rss_mb"], full["peak_rss_tree_mb"]]
+    if args.points:
+        sim_grid = [(problems // 2, 100), (2 * problems, 100), (3 * problems, 100)]
+        sim_grid += [(4 * problems, 100), (problems, 50), (problems, 200)]
+        sim_points = [ref] + [reference(n, 2, m) for n, m in sim_grid]
+        pg = args.point_generations
+        base, base_co = measure_point("default", pg)
+        variants: list[tuple[str, dict[str, int]]] = [
+            ("problems/2", {"problems": max(problems // 2, 1)}),
+            ("problems*2", {"problems": 2 * problems}),
+            ("master/4", {"max_population": default.max_population // 4}),
+            ("master*2", {"max_population": 2 * default.max_population}),
+            ("M/2", {"problem_space_size": max(default.problem_space_size // 2, 1)}),
+            ("M*2", {"problem_space_size": 2 * default.problem_space_size}),
+            ("steps/2", {"max_step": 50}),
+            ("steps*2", {"max_step": 200}),
+        ]
+        if args.quick:
+            variants = variants[1:2]
+        points = [base] + [measure_point(label, pg, **ch)[0] for label, ch in variants]
+        res["simulator_points"] = [
             dict(r, batch_over_ref=round(r["batch_s"] / ref["batch_s"], 2)) for r in sim_points
-        ],
-        "short": short,
-        "points": [pt.to_json(ref["batch_s"]) for pt in points],
-        "evaluation_points": [
-            dict(e, evaluate_over_ref=round(e["evaluate_s"] / ref["batch_s"], 2)) for e in evals
-        ],
-        "writes": io,
-        "extrapolation": ex,
-        "peak_rss_mb_bench_process": self_mb,
-        "ratios": {
-            "full_run_over_ref": ex["full_run_s"] / ref["batch_s"],
-            "default_generation_over_ref": base.mean_s() / ref["batch_s"],
-            "short_serial_over_ref": short[0]["wall_s"] / ref["batch_s"],
-        },
+        ]
+        res["points"] = [pt.to_json(ref["batch_s"]) for pt in points]
+        res["evaluation_points"] = [
+            dict(e, evaluate_over_ref=round(e["evaluate_s"] / ref["batch_s"], 2))
+            for e in eval_points(base_co, args.quick)
+        ]
+    self_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    res["peak_rss_mb"] = max(peaks)
+    res["peak_rss_mb_bench_process"] = self_mb
+    res["ratios"] = {
+        "short_serial_over_ref": short[0]["wall_s"] / ref["batch_s"],
+        **(
+            {"full_run_over_ref": res["full_run_s"] / ref["batch_s"]}
+            if res["full_run_s"] is not None
+            else {}
+        ),
     }
     if args.json:
         json.dump(res, sys.stdout, indent=2)
         print()
     else:
         _print_table(res)
-    return 0
+    return 0 if same else 1
 
 
 if __name__ == "__main__":
