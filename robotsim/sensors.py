@@ -4,6 +4,11 @@ Ray casting walks each ray cell by cell over the obstacle grid (Amanatides–Woo
 traversal), for all episodes × rays at once; the area outside the map is a ring of
 obstacle cells, so leaving the area is a hit. The same routine detects collisions
 along the swept segment of a step.
+
+Two implementations give the very same floats: a walk that steps all rays together
+and drops the finished ones (cheapest for many long rays), and a fixed-call "merge"
+that computes every boundary crossing up to the length at once (cheapest for short
+rays and small batches, e.g. the move check); :func:`cast_rays` picks by the work.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ __all__ = [
 
 _DEG = math.pi / 180.0
 _TINY = 1e-300
+# The merge does rays × crossings² work; above this the walk is faster (bench/sim_kernels.py).
+_MERGE_WORK = 64_000
 
 
 class PaddedGrid:
@@ -62,6 +69,26 @@ def cast_rays(
     Returns:
         ``(N,)`` float distance ``t`` with the hit point ``origin + t * direction``.
     """
+    n = x.shape[0]
+    c = grid.cell
+    if n and c.is_integer() and c > 0:
+        lmax = float(np.max(max_len))
+        if math.isfinite(lmax):
+            k = max(1, math.ceil(max(lmax, 0.0) / c) + 1)
+            if n * min(k, grid.cols + 1) * min(k, grid.rows + 1) <= _MERGE_WORK:
+                return _merge_rays(grid, episode, x, y, angle_deg, max_len, k)
+    return _walk_rays(grid, episode, x, y, angle_deg, max_len)
+
+
+def _walk_rays(
+    grid: PaddedGrid,
+    episode: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    angle_deg: np.ndarray,
+    max_len: np.ndarray | float,
+) -> np.ndarray:
+    """:func:`cast_rays` by walking: each loop step takes every ray to its next cell."""
     n = x.shape[0]
     a = angle_deg * _DEG
     dx = np.cos(a)
@@ -140,11 +167,73 @@ def cast_rays(
     return hit
 
 
+def _merge_rays(
+    grid: PaddedGrid,
+    episode: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    angle_deg: np.ndarray,
+    max_len: np.ndarray | float,
+    k: int,
+) -> np.ndarray:
+    """:func:`cast_rays` with a fixed number of numpy calls, for an integer cell size.
+
+    The walk visits the x-boundary crossings at times ``tmx_i = (bx_i - x) / dx`` with
+    ``bx_i = (ix + px ± i) * c`` (the walk's running sums, exactly: integers times an
+    integer ``c``) and likewise ``tmy_j``; both sequences are non-decreasing, and the
+    walk takes x first on ties, so x-crossing i comes after ``#(tmy < tmx_i)``
+    y-crossings and y-crossing j after ``#(tmx <= tmy_j)`` x-crossings. That fixes the
+    cell each crossing enters. The hit is the smallest crossing time within the length
+    that enters an obstacle: crossings after the walk's first hit may get wrong cells
+    (the counts see only ``k`` crossings per axis) but are no earlier. With
+    ``k = ceil(max_len / c) + 1`` the crossings kept cover the length (crossing i is at
+    least ``i * c`` away along its axis, less rounding), and the walk reaches the ring
+    of obstacles within cols (rows) crossings of an axis.
+    """
+    a = angle_deg * _DEG
+    dx = np.cos(a)
+    dy = np.sin(a)
+    c = grid.cell
+    n = x.shape[0]
+    length = np.broadcast_to(np.asarray(max_len, dtype=float), (n,))
+    ix = np.floor(x / c).astype(np.int64)
+    iy = np.floor(y / c).astype(np.int64)
+    stride = grid.stride
+    cell = episode.astype(np.int64) * grid.plane + (1 + stride) + iy * stride + ix
+    dx = np.where(dx == 0.0, _TINY, dx)
+    dy = np.where(dy == 0.0, _TINY, dy)
+    px = dx > 0
+    py = dy > 0
+    sx = np.where(px, 1, -1)
+    sy = np.where(py, 1, -1)
+    # Crossing index on axis 0, ray on axis 1: reductions over the short axis stay cheap.
+    kx = np.arange(min(k, grid.cols + 1))[:, None]
+    ky = np.arange(min(k, grid.rows + 1))[:, None]
+    with np.errstate(over="ignore"):
+        tmx = (((ix + px) + sx * kx) * c - x) / dx
+        tmy = (((iy + py) + sy * ky) * c - y) / dy
+    steps_y = (tmy[None, :, :] < tmx[:, None, :]).sum(axis=1)
+    steps_x = (tmx[None, :, :] <= tmy[:, None, :]).sum(axis=1)
+    scy = sy * stride
+    flat = grid.flat
+    cell_x = cell + (kx + 1) * sx + steps_y * scy
+    cell_y = cell + (ky + 1) * scy + steps_x * sx
+    hit_x = flat.take(cell_x, mode="clip")
+    hit_x &= tmx <= length
+    hit_y = flat.take(cell_y, mode="clip")
+    hit_y &= tmy <= length
+    t = np.minimum(
+        np.where(hit_x, tmx, np.inf).min(axis=0), np.where(hit_y, tmy, np.inf).min(axis=0)
+    )
+    return np.where(flat.take(cell, mode="clip"), 0.0, t)
+
+
 def quantise(distance: np.ndarray, seen: np.ndarray, config: SimConfig, limit: int) -> np.ndarray:
     """Schema grid value of each reading: ``round(d / STEP) * STEP`` in 0..limit, or NO_OBSTACLE."""
     step = config.step_of_range
-    q = np.floor(np.clip(distance, 0.0, float(limit)) / step + 0.5) * step
-    q = np.minimum(q, limit)
+    # np.clip's bounds without its per-call overhead (NaN passes through either way).
+    q = np.minimum(np.maximum(distance, 0.0), float(limit))
+    q = np.minimum(np.floor(q / step + 0.5) * step, limit)
     return np.where(seen, q, config.no_obstacle).astype(np.int64)
 
 
@@ -164,7 +253,7 @@ def apply_sonar_noise(
     """
     seen = np.isfinite(distance)
     real = seen & (u_miss >= config.sonar_miss_prob)
-    ghost = ~seen & (u_ghost < config.sonar_ghost_prob)
+    ghost = (u_ghost < config.sonar_ghost_prob) > seen  # and not seen
     noisy = np.where(real, distance + config.sonar_noise_sd * normal, 0.0)
     noisy = np.where(ghost, u_ghost_dist * config.range_of_sensor, noisy)
     return noisy, real | ghost

@@ -4,6 +4,12 @@ The object ignores the robot, so its whole path is part of the episode's scenari
 turning rate is persistent (an AR(1) process with bounded rate), it turns away from
 obstacles and walls seen by three look-ahead probes, and it never enters an obstacle
 cell: if its next position would be blocked it takes the nearest free heading, or waits.
+
+The step loop is numpy-call-bound at the usual batch sizes, so it keeps x and y stacked
+in one ``(2, ...)`` array (one free-space test per probe set), looks the turn of a
+blocked episode up in a table, and reuses the tested end points as the new positions;
+every float is computed by the same operations, in the same order, as the plain
+formulation (tests/robotsim/test_sim_target_fast.py checks it bit for bit).
 """
 
 from __future__ import annotations
@@ -19,6 +25,25 @@ __all__ = ["free_points", "object_paths"]
 _DEG = math.pi / 180.0
 
 
+def _turn_table(probes: np.ndarray, max_turn: float) -> np.ndarray:
+    """Rate ``±max_turn`` for every pattern of free side probes and side tried first.
+
+    Entry ``code + 2**n * left_first`` (``code`` has bit i set when probe i is free)
+    is ``sign(probe) * max_turn`` for the first free probe in the order left, right of
+    each pair (right, left when not ``left_first``), or ``±max_turn`` toward the side
+    tried first when none is free.
+    """
+    n = probes.size
+    out = np.empty(2 << n)
+    for left_first in (False, True):
+        order = [i + d for i in range(0, n, 2) for d in ((0, 1) if left_first else (1, 0))]
+        for code in range(1 << n):
+            pick = next((i for i in order if code >> i & 1), None)
+            side = np.sign(probes[pick]) if pick is not None else (1.0 if left_first else -1.0)
+            out[code + (1 << n) * left_first] = side * max_turn
+    return out
+
+
 def free_points(
     occupancy: np.ndarray, rows: np.ndarray, x: np.ndarray, y: np.ndarray, config: SimConfig
 ) -> np.ndarray:
@@ -32,6 +57,46 @@ def free_points(
     return np.asarray(inside & ~flat)
 
 
+class _FreeTest:
+    """:func:`free_points` for stacked points ``p[0] = x, p[1] = y`` of shape ``(2, B, ...)``.
+
+    Cell indices are summed in floats (exact: small integers); a point outside the
+    margin box may get any index, it is masked by ``inside`` (``take`` clips). For a
+    point ``x >= 0`` (inside, with a margin >= 0) and an integer cell size ``c``,
+    ``floor(x / c)`` equals ``x // c`` (numpy's exact floor): ``(k*c - d) / c`` with
+    ``d`` at least one ulp of ``x`` lies more than half an ulp of ``k`` below ``k``, so
+    it never rounds up to ``k``. The division is an order of magnitude cheaper.
+    """
+
+    def __init__(self, occupancy: np.ndarray, config: SimConfig) -> None:
+        m = config.object_wall_margin
+        self.lo = m
+        self.hi = np.array([config.maxx - m, config.maxy - m], dtype=float)
+        self.cs = float(config.cell_size)
+        self.exact_div = self.cs.is_integer() and self.cs > 0 and m >= 0
+        self.nc = config.grid_shape[1]
+        self.free = ~occupancy.reshape(-1)
+        b = occupancy.shape[0]
+        self.base = np.arange(b, dtype=float) * float(occupancy[0].size) if b else np.zeros(0)
+
+    def __call__(self, p: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """Free flags of shape ``p.shape[1:]``; ``base`` broadcasts against ``p[0]``."""
+        hi = self.hi.reshape((2, *(1,) * (p.ndim - 1)))
+        ok = p >= self.lo
+        ok &= p <= hi
+        inside = ok[0] & ok[1]
+        if self.exact_div:
+            f = p / self.cs
+            np.floor(f, out=f)
+        else:
+            f = p // self.cs
+        idx = f[1] * self.nc
+        idx += f[0]
+        idx += base
+        inside &= self.free.take(idx.astype(np.int64), mode="clip")
+        return inside
+
+
 def object_paths(
     occupancy: np.ndarray,
     start: np.ndarray,
@@ -41,6 +106,15 @@ def object_paths(
     config: SimConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Object positions ``(B, T+1, 2)`` and headings ``(B, T+1)`` for B episodes.
+
+    Per step: the turning rate is ``clip(persistence * rate + turn_sd * noise, ±max_turn)``;
+    if the centre look-ahead probe (points at 1/3, 2/3 and 1 of the look-ahead distance)
+    is blocked, the rate becomes ``±max_turn`` toward the first free side probe (``±pa``,
+    ``±2pa``, ``±3pa`` for ``pa = object_probe_angle``, nearest first, the side tried
+    first drawn from ``side_u``; with none free, that side). The object then steps
+    ``object_speed`` along the new heading if the end point and midpoint are free, else
+    along the nearest free heading of ``new ± k·max_turn`` (rate reset to 0), else it
+    waits.
 
     Args:
         occupancy: ``(B, rows, cols)`` obstacle grid.
@@ -54,94 +128,90 @@ def object_paths(
     t_max = config.max_step
     if b == 0:
         return np.empty((0, t_max + 1, 2)), np.empty((0, t_max + 1))
-    rows = np.arange(b)
-    path = np.empty((b, t_max + 1, 2))
-    headings = np.empty((b, t_max + 1))
-    x = start[:, 0].astype(float).copy()
-    y = start[:, 1].astype(float).copy()
+    free = _FreeTest(occupancy, config)
+    base = free.base
+    # Positions and headings are written step-major and transposed once at the end.
+    path_t = np.empty((t_max + 1, 2, b))
+    head_t = np.empty((t_max + 1, b))
+    pos = path_t[0]
+    pos[0] = start[:, 0]
+    pos[1] = start[:, 1]
     h = heading0.astype(float).copy()
+    head_t[0] = h
     rate = np.zeros(b)
     v = config.object_speed
     mt = config.object_max_turn
     look = config.object_lookahead
     pa = config.object_probe_angle
-    # Fallback headings, nearest first: 0, +mt, -mt, +2mt, ... up to 180 degrees.
+    # Fallback headings, nearest first: +mt, -mt, +2mt, ... up to 180 degrees.
     k = math.ceil(180.0 / mt)
-    fallback = np.array([0.0] + [s * j * mt for j in range(1, k + 1) for s in (1.0, -1.0)])
-    path[:, 0, 0], path[:, 0, 1], headings[:, 0] = x, y, h
-
-    probes = np.array([0.0] + [s * j * pa for j in (1, 2, 3) for s in (1.0, -1.0)])
-    fracs = (1.0 / 3.0, 2.0 / 3.0, 1.0)
-
-    fr = np.array(fracs)
-
-    def probe_free(sel: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        a = angle * _DEG
-        ca = (np.cos(a)[:, :, None] * fr * look).reshape(sel.size, -1)
-        sa = (np.sin(a)[:, :, None] * fr * look).reshape(sel.size, -1)
-        # sel[:, None] broadcasts against the points inside free_points.
-        ok = free_points(occupancy, sel[:, None], x[sel, None] + ca, y[sel, None] + sa, config)
-        return np.asarray(ok.reshape(angle.shape[0], angle.shape[1], fr.size).all(axis=2))
-
-    def step_free(rr: np.ndarray, xs: np.ndarray, ys: np.ndarray, hs: np.ndarray) -> np.ndarray:
-        # The end point and the midpoint of the step, tested in one call.
-        ha = hs * _DEG
-        ca, sa = np.cos(ha), np.sin(ha)
-        px = np.stack([xs + v * ca, xs + 0.5 * v * ca])
-        py = np.stack([ys + v * sa, ys + 0.5 * v * sa])
-        ok = free_points(occupancy, rr, px, py, config)  # rr broadcasts against the points
-        return np.asarray(ok[0] & ok[1])
-
-    n_side = probes.size - 1
-    side_order = (np.arange(n_side), _swap_pairs(n_side))
+    fallback = np.array([s * j * mt for j in range(1, k + 1) for s in (1.0, -1.0)])
+    # The side probes, in pairs (+j*pa, -j*pa), j = 1, 2, 3; the centre one looks ahead.
+    probes = np.array([s * j * pa for j in (1, 2, 3) for s in (1.0, -1.0)])
+    # The turn of a blocked episode as a function of which side probes are free and
+    # of the side tried first, tabulated: index = sum(free_i << i) + 64 * left_first.
+    code_w = 1 << np.arange(probes.size)
+    turn_table = _turn_table(probes, mt)
+    fr = np.array((1.0 / 3.0, 2.0 / 3.0, 1.0))
+    reach = np.array([v, 0.5 * v])  # the step's end point and midpoint
+    # Per-step draws, step-major so each step reads one contiguous row.
+    noise_t = np.ascontiguousarray((config.object_turn_sd * turn_noise).T)
+    left_code = np.ascontiguousarray(np.where(side_u < 0.5, 1 << probes.size, 0).T)
+    pers = config.object_turn_persistence
+    base_a = base[:, None]
+    base_s = base[None, :]
+    cs_s = np.empty((2, b))
     for t in range(t_max):
         # np.clip's bounds, without its per-call overhead (no NaN here).
-        rate = np.minimum(
-            np.maximum(
-                config.object_turn_persistence * rate + config.object_turn_sd * turn_noise[:, t],
-                -mt,
-            ),
-            mt,
-        )
+        rate = np.minimum(np.maximum(pers * rate + noise_t[t], -mt), mt)
         # Look ahead along a fan of directions; if the way ahead is blocked, turn as
         # hard as allowed toward the nearest free direction (ties broken at random).
-        ahead = probe_free(rows, h[:, None] + probes[None, :1])[:, 0]
-        stuck = np.flatnonzero(~ahead)
-        if stuck.size:
-            free = probe_free(stuck, h[stuck, None] + probes[None, 1:])
-            left_first = side_u[stuck, t] < 0.5
-            order = np.where(left_first[:, None], *side_order)
-            ar = np.arange(stuck.size)
-            free_ordered = free[ar[:, None], order]
-            pick = order[ar, np.argmax(free_ordered, axis=1)]
-            side = np.sign(probes[1 + pick])
-            side = np.where(free_ordered.any(axis=1), side, np.where(left_first, 1.0, -1.0))
-            rate[stuck] = side * mt
+        a = h * _DEG
+        np.cos(a, out=cs_s[0])
+        np.sin(a, out=cs_s[1])
+        off = cs_s[..., None] * fr
+        off *= look
+        off += pos[:, :, None]
+        ahead = free(off, base_a).all(axis=1)
+        if not ahead.all():
+            stuck = np.flatnonzero(~ahead)
+            a = h[stuck, None] + probes
+            a *= _DEG
+            cs_p = np.empty((2, *a.shape))
+            np.cos(a, out=cs_p[0])
+            np.sin(a, out=cs_p[1])
+            off = cs_p[..., None] * fr
+            off *= look
+            off += pos[:, stuck, None, None]
+            pf = free(off, base[stuck, None, None]).all(axis=2)
+            rate[stuck] = turn_table[pf @ code_w + left_code[t, stuck]]
         # The next step: the chosen heading if free, else the nearest free fallback heading.
         new_h = h + rate
-        ok = step_free(rows, x, y, new_h)
-        first = np.zeros(b, dtype=np.int64)
-        any_ok = ok.copy()
-        blocked = np.flatnonzero(~ok)
-        if blocked.size:
-            cand = new_h[blocked, None] + fallback[None, 1:]
-            okb = step_free(blocked[:, None], x[blocked, None], y[blocked, None], cand)
-            any_ok[blocked] = okb.any(axis=1)
-            first[blocked] = 1 + np.argmax(okb, axis=1)
-            new_h[blocked] = np.where(
-                any_ok[blocked], cand[np.arange(blocked.size), first[blocked] - 1], h[blocked]
-            )
         ha = new_h * _DEG
-        x = np.where(any_ok, x + v * np.cos(ha), x)
-        y = np.where(any_ok, y + v * np.sin(ha), y)
-        rate = np.where(any_ok & (first == 0), rate, 0.0)
-        h = np.mod(np.where(any_ok, new_h, h), 360.0)
-        path[:, t + 1, 0], path[:, t + 1, 1], headings[:, t + 1] = x, y, h
-    return path, headings
-
-
-def _swap_pairs(n: int) -> np.ndarray:
-    """Side-probe order 1, 0, 3, 2, ...: the right-hand probe of each pair first."""
-    out = np.arange(n)
-    out[0::2], out[1::2] = np.arange(n)[1::2], np.arange(n)[0::2]
-    return out
+        np.cos(ha, out=cs_s[0])
+        np.sin(ha, out=cs_s[1])
+        pts = cs_s[:, None, :] * reach[:, None]
+        pts += pos[:, None, :]
+        fs = free(pts, base_s)
+        ok = fs[0] & fs[1]
+        nxt = path_t[t + 1]
+        nxt[...] = pts[:, 0, :]
+        if not ok.all():
+            blocked = np.flatnonzero(~ok)
+            cand = new_h[blocked, None] + fallback
+            ca = cand * _DEG
+            cs_b = np.stack([np.cos(ca), np.sin(ca)])
+            pb = cs_b[:, None, :, :] * reach[:, None, None]
+            pb += pos[:, None, blocked, None]
+            fb = free(pb, base[None, blocked, None])
+            okb = fb[0] & fb[1]
+            first = np.argmax(okb, axis=1)
+            got = okb[np.arange(blocked.size), first]
+            ends = pb[:, 0, np.arange(blocked.size), first]
+            nxt[:, blocked] = np.where(got, ends, pos[:, blocked])
+            new_h[blocked] = np.where(got, cand[np.arange(blocked.size), first], h[blocked])
+            rate = np.where(ok, rate, 0.0)
+        h = np.mod(new_h, 360.0)
+        head_t[t + 1] = h
+        pos = nxt
+    return np.ascontiguousarray(path_t.transpose(2, 0, 1)), np.ascontiguousarray(head_t.T)

@@ -97,12 +97,13 @@ def generate_scenarios(seeds: Sequence[SeedLike], config: SimConfig) -> Scenario
     uniforms = np.empty((b, t1, 3 * n_s + n_o))
     for i, ss in enumerate(seqs):
         world, start, obj, noise = (np.random.default_rng(s) for s in _children(ss, 4))
-        grid_u[i] = world.random((rows, cols))
-        start_u[i] = start.random(5)
-        turn_n[i] = obj.standard_normal(config.max_step)
-        side_u[i] = obj.random(config.max_step)
-        normals[i] = noise.standard_normal((t1, n_s + n_o))
-        uniforms[i] = noise.random((t1, 3 * n_s + n_o))
+        # Drawn straight into the rows (the same stream as drawing and copying).
+        world.random(out=grid_u[i])
+        start.random(out=start_u[i])
+        obj.standard_normal(out=turn_n[i])
+        obj.random(out=side_u[i])
+        noise.standard_normal(out=normals[i])
+        noise.random(out=uniforms[i])
 
     lo, hi = config.start_x_range
     rx = (lo + (hi - lo) * start_u[:, 0]) * config.maxx

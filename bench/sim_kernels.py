@@ -1,0 +1,380 @@
+"""Benchmark: the simulator's hot kernels against reference copies, in the same run.
+
+Usage: ``.venv/bin/python bench/sim_kernels.py [--repeat 7] [--json]`` (about 10 s).
+
+* ``cast_rays`` (``robotsim.sensors``: the fixed-call merge for small work, else the
+  compacting walk) for the sonar (B episodes × 14 rays, length 200) and for the move
+  check (one ray per episode, lengths 0..40), from robot states sampled on recorded
+  reactive-controller trajectories, for B = 30, 60, 180, 1000; against
+  REFERENCE_cast_rays, the walk alone as it was (a copy). The forced merge and forced
+  walk are timed too: they show where cast_rays switches from one to the other.
+* ``object_paths`` (``robotsim.target``) for B = 60, 180 at densities 0.1 and 0.3, against
+  REFERENCE_object_paths, the implementation it replaced (a copy, kept here only as
+  the reference).
+
+Every figure is the best of ``--repeat`` rounds, the implementations taking turns within
+a round; each case also checks that they give the very same floats. Ratios are
+reference time / current time (above 1: faster).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from robotsim import ReactiveController, SimConfig, generate_scenarios, run_episodes
+from robotsim.sensors import PaddedGrid, _merge_rays, _walk_rays, cast_rays
+from robotsim.target import object_paths
+
+_DEG = math.pi / 180.0
+_TINY = 1e-300
+
+
+# ---------------------------------------------------------------------------------------
+# REFERENCE implementations (not used by the simulator; kept to measure against).
+# ---------------------------------------------------------------------------------------
+
+
+def REFERENCE_cast_rays(
+    grid: PaddedGrid,
+    episode: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    angle_deg: np.ndarray,
+    max_len: np.ndarray | float,
+) -> np.ndarray:
+    """REFERENCE: robotsim.sensors.cast_rays before the change (the walk only; a copy)."""
+    n = x.shape[0]
+    a = angle_deg * _DEG
+    dx = np.cos(a)
+    dy = np.sin(a)
+    c = grid.cell
+    length = np.broadcast_to(np.asarray(max_len, dtype=float), (n,))
+    ix = np.floor(x / c).astype(np.int64)
+    iy = np.floor(y / c).astype(np.int64)
+    stride = grid.stride
+    cell = episode.astype(np.int64) * grid.plane + (1 + stride) + iy * stride + ix
+    hit = np.full(n, np.inf)
+    start_occ = grid.flat.take(cell, mode="clip")
+    # The walk works on compacted copies of the rays still going. A ray parallel to an
+    # axis gets a tiny positive component instead, so its crossing time there is inf.
+    if start_occ.any():
+        hit[start_occ] = 0.0
+        live = ~start_occ
+        orig = np.flatnonzero(live)
+        x, y, ix, iy, dx, dy, length, cell = (v[live] for v in (x, y, ix, iy, dx, dy, length, cell))
+    else:
+        orig = np.arange(n)
+    dx = np.where(dx == 0.0, _TINY, dx)
+    dy = np.where(dy == 0.0, _TINY, dy)
+    px = dx > 0
+    py = dy > 0
+    # Coordinates of the next cell boundary on each axis, and the steps between them.
+    # Per-ray values live in two packed arrays so compaction is two gathers.
+    f = np.stack(
+        [
+            x,
+            y,
+            (ix + px) * c,
+            (iy + py) * c,
+            dx,
+            dy,
+            length,
+            np.where(px, c, -c),
+            np.where(py, c, -c),
+        ]
+    )
+    scx = np.where(px, 1, -1)
+    scy = np.where(py, stride, -stride)
+    k = np.stack([orig, cell, scy, scx - scy])
+    n_alive = orig.size
+    flat = grid.flat
+    # The loop is numpy-call-bound at the usual batch sizes, so it makes few, cheap
+    # calls; ``b += s * mask`` adds s or 0, exactly as a masked add would.
+    with np.errstate(over="ignore"):
+        while n_alive:
+            x, y, bx, by, dx, dy, length, sbx, sby = f
+            orig, cell, scy, dsc = k
+            alive = np.ones(n_alive, dtype=bool)
+            found = np.full(n_alive, np.inf)
+            while True:
+                tmx = (bx - x) / dx
+                tmy = (by - y) / dy
+                ux = tmx <= tmy  # ties step along x first
+                t = np.minimum(tmx, tmy)
+                bx += sbx * ux
+                by += sby * ~ux
+                cell += scy
+                cell += dsc * ux
+                # alive: still walking and within length; got: of those, now in an obstacle.
+                alive &= t <= length
+                got = flat.take(cell, mode="clip")
+                got &= alive
+                np.putmask(found, got, t)
+                alive ^= got
+                n_alive = int(np.count_nonzero(alive))
+                if n_alive < 0.25 * alive.size:
+                    # Compact: keep working only on the rays still going.
+                    hit[orig] = found
+                    f = f[:, alive]
+                    k = k[:, alive]
+                    break
+    return hit
+
+
+def REFERENCE_object_paths(
+    occupancy: np.ndarray,
+    start: np.ndarray,
+    heading0: np.ndarray,
+    turn_noise: np.ndarray,
+    side_u: np.ndarray,
+    config: SimConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """REFERENCE: robotsim.target.object_paths as it was before the rewrite (a copy)."""
+
+    def free_points(rows: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        m = config.object_wall_margin
+        inside = (x >= m) & (x <= config.maxx - m) & (y >= m) & (y <= config.maxy - m)
+        nr, nc = config.grid_shape
+        ix = (x // config.cell_size).astype(np.int64)
+        iy = (y // config.cell_size).astype(np.int64)
+        flat = np.take(occupancy.reshape(-1), (rows * nr + iy) * nc + ix, mode="clip")
+        return np.asarray(inside & ~flat)
+
+    b = start.shape[0]
+    t_max = config.max_step
+    rows = np.arange(b)
+    path = np.empty((b, t_max + 1, 2))
+    headings = np.empty((b, t_max + 1))
+    x = start[:, 0].astype(float).copy()
+    y = start[:, 1].astype(float).copy()
+    h = heading0.astype(float).copy()
+    rate = np.zeros(b)
+    v = config.object_speed
+    mt = config.object_max_turn
+    look = config.object_lookahead
+    pa = config.object_probe_angle
+    k = math.ceil(180.0 / mt)
+    fallback = np.array([0.0] + [s * j * mt for j in range(1, k + 1) for s in (1.0, -1.0)])
+    path[:, 0, 0], path[:, 0, 1], headings[:, 0] = x, y, h
+    probes = np.array([0.0] + [s * j * pa for j in (1, 2, 3) for s in (1.0, -1.0)])
+    fr = np.array((1.0 / 3.0, 2.0 / 3.0, 1.0))
+
+    def probe_free(sel: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        a = angle * _DEG
+        ca = (np.cos(a)[:, :, None] * fr * look).reshape(sel.size, -1)
+        sa = (np.sin(a)[:, :, None] * fr * look).reshape(sel.size, -1)
+        ok = free_points(sel[:, None], x[sel, None] + ca, y[sel, None] + sa)
+        return np.asarray(ok.reshape(angle.shape[0], angle.shape[1], fr.size).all(axis=2))
+
+    def step_free(rr: np.ndarray, xs: np.ndarray, ys: np.ndarray, hs: np.ndarray) -> np.ndarray:
+        ha = hs * _DEG
+        ca, sa = np.cos(ha), np.sin(ha)
+        px = np.stack([xs + v * ca, xs + 0.5 * v * ca])
+        py = np.stack([ys + v * sa, ys + 0.5 * v * sa])
+        ok = free_points(rr, px, py)
+        return np.asarray(ok[0] & ok[1])
+
+    n_side = probes.size - 1
+    swapped = np.arange(n_side)
+    swapped[0::2], swapped[1::2] = np.arange(n_side)[1::2], np.arange(n_side)[0::2]
+    side_order = (np.arange(n_side), swapped)
+    for t in range(t_max):
+        rate = np.minimum(
+            np.maximum(
+                config.object_turn_persistence * rate + config.object_turn_sd * turn_noise[:, t],
+                -mt,
+            ),
+            mt,
+        )
+        ahead = probe_free(rows, h[:, None] + probes[None, :1])[:, 0]
+        stuck = np.flatnonzero(~ahead)
+        if stuck.size:
+            free = probe_free(stuck, h[stuck, None] + probes[None, 1:])
+            left_first = side_u[stuck, t] < 0.5
+            order = np.where(left_first[:, None], *side_order)
+            ar = np.arange(stuck.size)
+            free_ordered = free[ar[:, None], order]
+            pick = order[ar, np.argmax(free_ordered, axis=1)]
+            side = np.sign(probes[1 + pick])
+            side = np.where(free_ordered.any(axis=1), side, np.where(left_first, 1.0, -1.0))
+            rate[stuck] = side * mt
+        new_h = h + rate
+        ok = step_free(rows, x, y, new_h)
+        first = np.zeros(b, dtype=np.int64)
+        any_ok = ok.copy()
+        blocked = np.flatnonzero(~ok)
+        if blocked.size:
+            cand = new_h[blocked, None] + fallback[None, 1:]
+            okb = step_free(blocked[:, None], x[blocked, None], y[blocked, None], cand)
+            any_ok[blocked] = okb.any(axis=1)
+            first[blocked] = 1 + np.argmax(okb, axis=1)
+            new_h[blocked] = np.where(
+                any_ok[blocked], cand[np.arange(blocked.size), first[blocked] - 1], h[blocked]
+            )
+        ha = new_h * _DEG
+        x = np.where(any_ok, x + v * np.cos(ha), x)
+        y = np.where(any_ok, y + v * np.sin(ha), y)
+        rate = np.where(any_ok & (first == 0), rate, 0.0)
+        h = np.mod(np.where(any_ok, new_h, h), 360.0)
+        path[:, t + 1, 0], path[:, t + 1, 1], headings[:, t + 1] = x, y, h
+    return path, headings
+
+
+# ---------------------------------------------------------------------------------------
+
+
+def race(fns: list[Callable[[], Any]], repeat: int, number: int) -> list[float]:
+    """Best wall-clock seconds per call of each function over ``repeat`` rounds of
+    ``number`` calls, the functions taking turns so a busy spell hits them alike."""
+    best = [math.inf] * len(fns)
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(number):
+                fn()
+            best[i] = min(best[i], (time.perf_counter() - t0) / number)
+    return best
+
+
+def same_floats(a: Any, b: Any) -> bool:
+    """True when the arrays (or tuples of arrays) are equal bit for bit."""
+    if isinstance(a, tuple):
+        return all(same_floats(u, v) for u, v in zip(a, b, strict=True))
+    return bool(a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes())
+
+
+def robot_states(b: int, cfg: SimConfig) -> tuple[PaddedGrid, np.ndarray, np.ndarray]:
+    """The grids of B episodes and one robot state per episode ``(x, y, heading)``, taken
+    at a random step of a recorded reactive-controller run (seeds 10_000..)."""
+    seeds = list(range(10_000, 10_000 + b))
+    res = run_episodes("combined", ReactiveController(cfg), seeds, cfg, record=True)
+    tr = res.trajectories
+    assert tr is not None
+    rng = np.random.default_rng(b)
+    step = (rng.random(b) * (tr.end_step + 1)).astype(np.int64)
+    rows = np.arange(b)
+    state = np.stack([tr.robot[rows, step, 0], tr.robot[rows, step, 1], tr.heading[rows, step]])
+    return PaddedGrid(tr.occupancy, cfg.cell_size), rows, state
+
+
+def bench_rays(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str, Any]]:
+    out = []
+    offsets = np.array(cfg.ray_offsets)
+    for b in sizes:
+        grid, rows, (x, y, h) = robot_states(b, cfg)
+        nr = offsets.size
+        sonar = (
+            np.repeat(rows, nr),
+            np.repeat(x, nr),
+            np.repeat(y, nr),
+            (h[:, None] + offsets).reshape(-1),
+            float(cfg.range_of_sensor),
+        )
+        lengths = np.random.default_rng(1).integers(0, 41, b).astype(float)
+        move = (rows, x, y, h, lengths)
+        for kind, args in (("sonar", sonar), ("move", move)):
+            number = max(1, 20_000 // (args[0].size + 200))
+
+            def cur(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
+                return cast_rays(grid, *args)
+
+            def ref(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
+                return REFERENCE_cast_rays(grid, *args)
+
+            def merge(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
+                ep, x, y, ang, length = args
+                k = math.ceil(float(np.max(length)) / grid.cell) + 1
+                return _merge_rays(grid, ep, x, y, ang, length, k)
+
+            def walk(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
+                return _walk_rays(grid, *args)
+
+            t_ref, t_cur, t_merge, t_walk = race([ref, cur, merge, walk], repeat, number)
+            want = ref()
+            out.append(
+                {
+                    "kernel": "cast_rays",
+                    "case": kind,
+                    "episodes": b,
+                    "rays": int(args[0].size),
+                    "current_ms": 1e3 * t_cur,
+                    "reference_ms": 1e3 * t_ref,
+                    "ratio_reference_over_current": t_ref / t_cur,
+                    "forced_merge_ms": 1e3 * t_merge,
+                    "forced_walk_ms": 1e3 * t_walk,
+                    "identical": all(same_floats(f(), want) for f in (cur, merge, walk)),
+                }
+            )
+    return out
+
+
+def bench_object(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str, Any]]:
+    out = []
+    for b in sizes:
+        sc = generate_scenarios(list(range(b)), cfg)
+        rng = np.random.default_rng(b)
+        turn = rng.standard_normal((b, cfg.max_step))
+        side = rng.random((b, cfg.max_step))
+        args = (sc.occupancy, sc.object_path[:, 0], sc.object_heading[:, 0], turn, side, cfg)
+
+        def cur(args: tuple[Any, ...] = args) -> tuple[np.ndarray, np.ndarray]:
+            return object_paths(*args)
+
+        def ref(args: tuple[Any, ...] = args) -> tuple[np.ndarray, np.ndarray]:
+            return REFERENCE_object_paths(*args)
+
+        t_ref, t_cur = race([ref, cur], repeat, 1)
+        out.append(
+            {
+                "kernel": "object_paths",
+                "case": f"density {cfg.obstacle_density}",
+                "episodes": b,
+                "current_ms": 1e3 * t_cur,
+                "reference_ms": 1e3 * t_ref,
+                "ratio_reference_over_current": t_ref / t_cur,
+                "identical": same_floats(cur(), ref()),
+            }
+        )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeat", type=int, default=7, help="timing rounds; the best is kept")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = p.parse_args(argv)
+    cfg = SimConfig()
+    rows = bench_rays([30, 60, 180, 1000], args.repeat, cfg)
+    rows += bench_object([60, 180], args.repeat, cfg)
+    rows += bench_object([60, 180], args.repeat, SimConfig(obstacle_density=0.3))
+    if args.json:
+        json.dump(rows, sys.stdout, indent=2)
+        print()
+    else:
+        for r in rows:
+            n = f"{r['episodes']:>5} ep" + (f" {r['rays']:>6} rays" if "rays" in r else "")
+            print(
+                f"{r['kernel']:13s} {r['case']:12s} {n:18s} current {r['current_ms']:8.3f} ms"
+                f" | reference {r['reference_ms']:8.3f} ms"
+                f" | ratio {r['ratio_reference_over_current']:5.2f}x"
+                f" | identical {r['identical']}"
+                + (
+                    f" | forced merge {r['forced_merge_ms']:.3f}"
+                    f" / walk {r['forced_walk_ms']:.3f} ms"
+                    if "forced_merge_ms" in r
+                    else ""
+                )
+            )
+    return 0 if all(r["identical"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
