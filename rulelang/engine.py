@@ -306,6 +306,26 @@ class Engine:
                 strategy,
                 tie,
             )
+        return self.frozen_decision(state, rng, u=u)
+
+    def frozen_decision(
+        self,
+        state: Mapping[str, int],
+        rng: np.random.Generator | None = None,
+        *,
+        u: float | None = None,
+    ) -> Decision:
+        """The decision for a state no current-set rule matches (SPEC §3 frozen state):
+        the policy's answer — nothing, partial matching, the R0 subtask or covering.
+
+        :meth:`decide` calls it after matching; a caller that already knows no rule
+        matches (a batched matcher said so) may call it directly.
+        """
+        strategy = self.config.strategy
+        if strategy is Strategy.RANDOM and u is None:
+            if rng is None:
+                raise ValueError("the random strategy needs an rng or u")
+            u = float(rng.random())
         policy = self.config.frozen_policy
         if policy is FrozenPolicy.NONE:
             return Decision(

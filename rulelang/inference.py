@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from rulelang.ast import Rule
-from rulelang.engine import Decision, Engine
+from rulelang.engine import Decision, Engine, FrozenPolicy
 from rulelang.matcher import Strategy
 from rulelang.trace import Trace, TraceStep
 
@@ -88,9 +88,17 @@ class BatchInference:
         self._engine = engine.copy()
         self._shared_rng = rng if isinstance(rng, np.random.Generator) else None
         self._rngs = rng
-        #: episodes with covering rules: their own engine and engine-index -> entry map
-        self._ep_engine: dict[int, Engine] = {}
+        #: episodes with covering rules: the covers (rule, entry), engine-index -> entry
+        #: map, and (made when needed) an engine of the shared set plus the covers
+        self._ep_covers: dict[int, list[tuple[Rule, int]]] = {}
         self._ep_entry: dict[int, np.ndarray] = {}
+        self._ep_engine: dict[int, Engine] = {}
+        # With the strength strategy a matching shared rule always beats a covering rule
+        # (strength 0, later in order): covers need a look only where nothing matched.
+        self._simple = (
+            engine.config.strategy is Strategy.STRENGTH
+            and engine.config.frozen_policy is not FrozenPolicy.PARTIAL
+        )
         self._entry_episode: list[int] = []
         self.n_episodes = n_episodes
         self._names = engine.schema.sensor_names
@@ -164,12 +172,21 @@ class BatchInference:
     def _add_covers(self, covers: list[tuple[int, Rule, int]]) -> None:
         """Covering rules join their own episode's current set (at the end of the step)."""
         for ep, rule, e in covers:
-            eng = self._ep_engine.get(ep)
-            if eng is None:
-                eng = self._ep_engine[ep] = self._engine.copy()
-            eng.add_rules([rule])
+            self._ep_covers.setdefault(ep, []).append((rule, e))
             cur = self._ep_entry.get(ep, self._cur_entry)
             self._ep_entry[ep] = np.concatenate([cur, np.array([e], dtype=np.int64)])
+            eng = self._ep_engine.get(ep)
+            if eng is not None:
+                eng.add_rules([rule])
+            elif not self._simple:
+                self.episode_engine(ep)
+
+    def _own_cover(self, episode: int, state: dict[str, int]) -> int:
+        """Entry of the episode's first covering rule that matches ``state``, or -1."""
+        for rule, e in self._ep_covers.get(episode, ()):
+            if rule.matches(state):
+                return e
+        return -1
 
     # -------------------------------------------------------------- stepping
 
@@ -180,7 +197,15 @@ class BatchInference:
 
     def episode_engine(self, episode: int) -> Engine:
         """The engine episode ``episode`` decides with (the shared one plus its covers)."""
-        return self._ep_engine.get(episode, self._engine)
+        eng = self._ep_engine.get(episode)
+        if eng is not None:
+            return eng
+        covers = self._ep_covers.get(episode)
+        if not covers:
+            return self._engine
+        eng = self._ep_engine[episode] = self._engine.copy()
+        eng.add_rules([r for r, _ in covers])
+        return eng
 
     @property
     def pending(self) -> np.ndarray:
@@ -243,19 +268,31 @@ class BatchInference:
                 ent = np.full(dec.size, -1, dtype=np.int64)
                 hit = win >= 0
                 ent[hit] = self._cur_entry[win[hit]]
-                # Episodes with covering rules of their own, and the frozen ones: one by one.
-                own = (
-                    np.isin(dec, np.fromiter(self._ep_engine, np.int64))
-                    if self._ep_engine
-                    else None
-                )
-                slow = ~hit if own is None else (~hit | own)
-                for k in np.flatnonzero(slow).tolist():
-                    ep = int(dec[k])
-                    d = self.episode_engine(ep).decide(
-                        self._state(sub[k]), self._rng_of(ep), u=_at(u, k)
+                if self._simple:
+                    # Nothing of the shared set matched: the episode's own covers, else
+                    # the frozen-state answer (R0 subtask or a new covering rule).
+                    for k in np.flatnonzero(~hit).tolist():
+                        ep = int(dec[k])
+                        state = self._state(sub[k])
+                        own_e = self._own_cover(ep, state)
+                        if own_e < 0:
+                            d = eng.frozen_decision(state, self._rng_of(ep))
+                            own_e = self._entry_of(d, covers, ep)
+                        ent[k] = own_e
+                else:
+                    # Episodes with covering rules of their own, and the frozen ones.
+                    own = (
+                        np.isin(dec, np.fromiter(self._ep_covers, np.int64))
+                        if self._ep_covers
+                        else None
                     )
-                    ent[k] = self._entry_of(d, covers, ep)
+                    slow = ~hit if own is None else (~hit | own)
+                    for k in np.flatnonzero(slow).tolist():
+                        ep = int(dec[k])
+                        d = self.episode_engine(ep).decide(
+                            self._state(sub[k]), self._rng_of(ep), u=_at(u, k)
+                        )
+                        ent[k] = self._entry_of(d, covers, ep)
             if len(self._len) != len(self._entries):
                 self._rebuild_tables()
             if len(self._entries) > self._firings.shape[1]:
