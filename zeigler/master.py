@@ -54,8 +54,6 @@ class MasterRule:
     feedback: float = 0.0
     #: ``rule_to_json(rule)``, kept while ``rule`` is unchanged (checkpoints every generation)
     rule_json: dict[str, Any] | None = field(default=None, repr=False, compare=False)
-    #: canonical JSON text of :meth:`to_json` and the values it was made from
-    _text: tuple[tuple[Any, ...], str] | None = field(default=None, repr=False, compare=False)
 
     @property
     def rating(self) -> float | None:
@@ -85,22 +83,6 @@ class MasterRule:
             "feedback": float(self.feedback),
         }
 
-    def to_json_text(self) -> str:
-        """``canonical(self.to_json())``, re-encoded only when the entry changed."""
-        key = (
-            self.rule,
-            self.created,
-            self.credit,
-            self.selected,
-            self.fired,
-            self.origin,
-            self.use,
-            self.feedback,
-        )
-        if self._text is None or self._text[0] != key:
-            self._text = (key, canonical(self.to_json()))
-        return self._text[1]
-
     def _rule_json(self) -> dict[str, Any]:
         if self.rule_json is None:
             self.rule_json = rule_to_json(self.rule)
@@ -127,12 +109,17 @@ class MasterRuleSet:
     def __init__(self) -> None:
         self._rules: dict[int, MasterRule] = {}
         self._next_id = 0
+        # JSON text of each entry for checkpoints, and the entries changed since
+        # (every change goes through the methods below, which mark the entry)
+        self._texts: dict[int, str] = {}
+        self._dirty: set[int] = set()
 
     def add(self, rule: Rule, generation: int, *, origin: str = "random") -> int:
         """Add ``rule`` created in ``generation``; returns its new id."""
         rid = self._next_id
         self._next_id += 1
         self._rules[rid] = MasterRule(rid, rule, generation, origin=origin)
+        self._dirty.add(rid)
         return rid
 
     def remove(self, ids: Iterable[int]) -> None:
@@ -141,6 +128,8 @@ class MasterRuleSet:
             if rid not in self._rules:
                 raise KeyError(f"no master rule with id {rid}")
             del self._rules[rid]
+            self._texts.pop(rid, None)
+            self._dirty.discard(rid)
 
     def get(self, rule_id: int) -> MasterRule:
         return self._rules[rule_id]
@@ -168,6 +157,7 @@ class MasterRuleSet:
         entry = self._rules.get(rule_id)
         if entry is not None:
             entry.feedback += float(amount)
+            self._dirty.add(rule_id)
 
     def record(
         self,
@@ -187,6 +177,7 @@ class MasterRuleSet:
             entry.selected += 1
             entry.fired += int(f)
             entry.use += float(u)
+        self._dirty.update(ids)
 
     def set_rule(self, rule_id: int, rule: Rule) -> None:
         """Replace the stored rule value (e.g. with the strength it ran with)."""
@@ -194,6 +185,7 @@ class MasterRuleSet:
         if entry.rule is not rule:
             entry.rule = rule
             entry.rule_json = None
+            self._dirty.add(rule_id)
 
     def ratings(self) -> dict[int, float]:
         """Rating of every rule that has one (|S| >= 1), in id order."""
@@ -210,7 +202,10 @@ class MasterRuleSet:
     def to_json_fragment(self) -> Fragment:
         """:meth:`to_json` as ready JSON text for a checkpoint, from per-rule cached texts
         (only the rules that ran or changed since the last call are encoded again)."""
-        rules = ",".join(e.to_json_text() for e in self._rules.values())
+        for rid in self._dirty:
+            self._texts[rid] = canonical(self._rules[rid].to_json())
+        self._dirty.clear()
+        rules = ",".join(self._texts[rid] for rid in self._rules)
         return Fragment(f'{{"next_id":{self._next_id},"rules":[{rules}]}}')
 
     @classmethod
@@ -219,6 +214,7 @@ class MasterRuleSet:
         for item in d["rules"]:
             e = MasterRule.from_json(item)
             m._rules[e.rule_id] = e
+        m._dirty.update(m._rules)
         m._next_id = int(d["next_id"])
         if m._rules and max(m._rules) >= m._next_id:
             raise ZeiglerError("corrupt master set: an id is not below next_id")
