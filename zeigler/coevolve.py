@@ -124,7 +124,7 @@ class CoevolutionConfig:
             species' configuration. The merged set is two to three times the size
             of a representative; with the species' M its own selection keeps a
             third of it and its best-so-far stalls after the first merges (held-out
-            measurements in docs/results.md, Coevolution).
+            measurements in docs/fidelity.md, "Coevolution — the measurements").
     """
 
     merge_problems: int = 10

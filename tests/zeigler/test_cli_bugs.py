@@ -244,3 +244,14 @@ def test_abbreviated_options_are_refused(
         main(argv)
     assert e.value.code == 2
     assert "unrecognized arguments" in capsys.readouterr().err
+
+
+def test_top_level_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
+    """`zeigler --help` must not trip over a % in a command's help ("95% interval")."""
+    from zeigler.cli import main as cli_main
+
+    with pytest.raises(SystemExit) as e:
+        cli_main(["--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "95% interval" in out and "evolve" in out
