@@ -12,9 +12,13 @@ Usage: ``.venv/bin/python bench/sim_kernels.py [--repeat 7] [--json]`` (about 10
   REFERENCE_object_paths, the implementation it replaced (a copy, kept here only as
   the reference).
 
+* the numba kernels (``robotsim._jit``, when numba is installed): ``jit_ms`` for the
+  compiled ray walk and object path loop, and ``generate_scenarios`` as a whole with
+  and without them; ``current_ms`` is then the numpy code (run with ``ROBOTSIM_JIT=0``).
+
 Every figure is the best of ``--repeat`` rounds, the implementations taking turns within
 a round; each case also checks that they give the very same floats. Ratios are
-reference time / current time (above 1: faster).
+reference time / current time and current (numpy) time / jit time (above 1: faster).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -29,9 +34,14 @@ from typing import Any
 
 import numpy as np
 
-from robotsim import ReactiveController, SimConfig, generate_scenarios, run_episodes
-from robotsim.sensors import PaddedGrid, _merge_rays, _walk_rays, cast_rays
-from robotsim.target import object_paths
+from robotsim import ReactiveController, SimConfig, _jit, generate_scenarios, run_episodes
+from robotsim.sensors import PaddedGrid, _jit_rays, _merge_rays, _walk_rays, cast_rays
+from robotsim.target import _FreeTest, _jit_paths, object_paths
+
+# The numpy code is the "current" figure; the kernels are called directly (JIT below).
+os.environ["ROBOTSIM_JIT"] = "0"
+JIT = _jit.AVAILABLE
+JIT_PATHS = JIT and _jit.trig_matches_numpy()
 
 _DEG = math.pi / 180.0
 _TINY = 1e-300
@@ -297,7 +307,11 @@ def bench_rays(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str, 
             def walk(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
                 return _walk_rays(grid, *args)
 
-            t_ref, t_cur, t_merge, t_walk = race([ref, cur, merge, walk], repeat, number)
+            def jit(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
+                return _jit_rays(_jit, grid, *args)
+
+            fns: list[Callable[[], Any]] = [ref, cur, merge, walk] + ([jit] if JIT else [])
+            t_ref, t_cur, t_merge, t_walk, *t_jit = race(fns, repeat, number)
             want = ref()
             out.append(
                 {
@@ -310,7 +324,8 @@ def bench_rays(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str, 
                     "ratio_reference_over_current": t_ref / t_cur,
                     "forced_merge_ms": 1e3 * t_merge,
                     "forced_walk_ms": 1e3 * t_walk,
-                    "identical": all(same_floats(f(), want) for f in (cur, merge, walk)),
+                    **jit_figures(t_cur, t_jit),
+                    "identical": all(same_floats(f(), want) for f in fns),
                 }
             )
     return out
@@ -331,7 +346,13 @@ def bench_object(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str
         def ref(args: tuple[Any, ...] = args) -> tuple[np.ndarray, np.ndarray]:
             return REFERENCE_object_paths(*args)
 
-        t_ref, t_cur = race([ref, cur], repeat, 1)
+        def jit(args: tuple[Any, ...] = args) -> tuple[np.ndarray, np.ndarray]:
+            occ, start, heading, turn, side, cfg = args
+            return _jit_paths(_jit, _FreeTest(occ, cfg), start, heading, turn, side, cfg)
+
+        fns: list[Callable[[], Any]] = [ref, cur] + ([jit] if JIT_PATHS else [])
+        t_ref, t_cur, *t_jit = race(fns, repeat, 1)
+        want = ref()
         out.append(
             {
                 "kernel": "object_paths",
@@ -340,10 +361,52 @@ def bench_object(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str
                 "current_ms": 1e3 * t_cur,
                 "reference_ms": 1e3 * t_ref,
                 "ratio_reference_over_current": t_ref / t_cur,
-                "identical": same_floats(cur(), ref()),
+                **jit_figures(t_cur, t_jit),
+                "identical": all(same_floats(f(), want) for f in fns),
             }
         )
     return out
+
+
+def bench_scenarios(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str, Any]]:
+    """generate_scenarios with the numpy object paths (current) and with the kernel."""
+    out = []
+    for b in sizes:
+        seeds = list(range(b))
+
+        def cur(seeds: list[int] = seeds) -> Any:
+            return generate_scenarios(seeds, cfg)
+
+        def jit(seeds: list[int] = seeds) -> Any:
+            os.environ["ROBOTSIM_JIT"] = "1"
+            try:
+                return generate_scenarios(seeds, cfg)
+            finally:
+                os.environ["ROBOTSIM_JIT"] = "0"
+
+        t_cur, t_jit = race([cur, jit], repeat, 1)
+        a, c = cur(), jit()
+        out.append(
+            {
+                "kernel": "generate_scenarios",
+                "case": f"density {cfg.obstacle_density}",
+                "episodes": b,
+                "current_ms": 1e3 * t_cur,
+                **jit_figures(t_cur, [t_jit]),
+                "identical": all(
+                    same_floats(getattr(a, f), getattr(c, f))
+                    for f in ("occupancy", "object_path", "object_heading", "normals")
+                ),
+            }
+        )
+    return out
+
+
+def jit_figures(t_cur: float, t_jit: list[float]) -> dict[str, float]:
+    """The jit time and the numpy / jit ratio, when the kernel ran."""
+    if not t_jit:
+        return {}
+    return {"jit_ms": 1e3 * t_jit[0], "ratio_current_over_jit": t_cur / t_jit[0]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -355,6 +418,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = bench_rays([30, 60, 180, 1000], args.repeat, cfg)
     rows += bench_object([60, 180], args.repeat, cfg)
     rows += bench_object([60, 180], args.repeat, SimConfig(obstacle_density=0.3))
+    if JIT_PATHS:
+        rows += bench_scenarios([60, 180], args.repeat, cfg)
     if args.json:
         json.dump(rows, sys.stdout, indent=2)
         print()
@@ -362,10 +427,20 @@ def main(argv: list[str] | None = None) -> int:
         for r in rows:
             n = f"{r['episodes']:>5} ep" + (f" {r['rays']:>6} rays" if "rays" in r else "")
             print(
-                f"{r['kernel']:13s} {r['case']:12s} {n:18s} current {r['current_ms']:8.3f} ms"
-                f" | reference {r['reference_ms']:8.3f} ms"
-                f" | ratio {r['ratio_reference_over_current']:5.2f}x"
-                f" | identical {r['identical']}"
+                f"{r['kernel']:18s} {r['case']:12s} {n:18s} current {r['current_ms']:8.3f} ms"
+                + (
+                    f" | reference {r['reference_ms']:8.3f} ms"
+                    f" | ratio {r['ratio_reference_over_current']:5.2f}x"
+                    if "reference_ms" in r
+                    else ""
+                )
+                + (
+                    f" | jit {r['jit_ms']:7.3f} ms"
+                    f" | current/jit {r['ratio_current_over_jit']:5.1f}x"
+                    if "jit_ms" in r
+                    else ""
+                )
+                + f" | identical {r['identical']}"
                 + (
                     f" | forced merge {r['forced_merge_ms']:.3f}"
                     f" / walk {r['forced_walk_ms']:.3f} ms"

@@ -9,11 +9,16 @@ Two implementations give the very same floats: a walk that steps all rays togeth
 and drops the finished ones (cheapest for many long rays), and a fixed-call "merge"
 that computes every boundary crossing up to the length at once (cheapest for short
 rays and small batches, e.g. the move check); :func:`cast_rays` picks by the work.
+With numba installed (the ``fast`` extra) and ``ROBOTSIM_JIT`` not ``0``, it walks one
+ray at a time in :func:`robotsim._jit.walk_rays_kernel` instead: the same floats again,
+without numpy's per-call overhead. The numpy code stays the reference and the fallback.
 """
 
 from __future__ import annotations
 
 import math
+import os
+from types import ModuleType
 
 import numpy as np
 
@@ -69,6 +74,9 @@ def cast_rays(
     Returns:
         ``(N,)`` float distance ``t`` with the hit point ``origin + t * direction``.
     """
+    jit = _jit_kernels()
+    if jit is not None:
+        return _jit_rays(jit, grid, episode, x, y, angle_deg, max_len)
     n = x.shape[0]
     c = grid.cell
     if n and c.is_integer() and c > 0:
@@ -78,6 +86,49 @@ def cast_rays(
             if n * min(k, grid.cols + 1) * min(k, grid.rows + 1) <= _MERGE_WORK:
                 return _merge_rays(grid, episode, x, y, angle_deg, max_len, k)
     return _walk_rays(grid, episode, x, y, angle_deg, max_len)
+
+
+def _jit_kernels() -> ModuleType | None:
+    """:mod:`robotsim._jit` when its kernels are on: numba imports (on the first call)
+    and the environment variable ``ROBOTSIM_JIT`` is not ``0``; else None."""
+    if os.environ.get("ROBOTSIM_JIT", "") == "0":
+        return None
+    from robotsim import _jit
+
+    return _jit if _jit.AVAILABLE else None
+
+
+def _jit_rays(
+    jit: ModuleType,
+    grid: PaddedGrid,
+    episode: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    angle_deg: np.ndarray,
+    max_len: np.ndarray | float,
+) -> np.ndarray:
+    """:func:`cast_rays` by the compiled walk; the direction cosines come from numpy."""
+    n = x.shape[0]
+    a = angle_deg * _DEG
+    dx = np.ascontiguousarray(np.cos(a), dtype=np.float64)
+    dy = np.ascontiguousarray(np.sin(a), dtype=np.float64)
+    length = np.empty(n)
+    length[...] = max_len
+    out = np.empty(n)
+    jit.walk_rays_kernel(
+        grid.flat,
+        grid.plane,
+        grid.stride,
+        grid.cell,
+        np.ascontiguousarray(episode, dtype=np.int64),
+        np.ascontiguousarray(x, dtype=np.float64),
+        np.ascontiguousarray(y, dtype=np.float64),
+        dx,
+        dy,
+        length,
+        out,
+    )
+    return out
 
 
 def _walk_rays(

@@ -10,11 +10,18 @@ in one ``(2, ...)`` array (one free-space test per probe set), looks the turn of
 blocked episode up in a table, and reuses the tested end points as the new positions;
 every float is computed by the same operations, in the same order, as the plain
 formulation (tests/robotsim/test_sim_target_fast.py checks it bit for bit).
+
+With numba installed (the ``fast`` extra) and ``ROBOTSIM_JIT`` not ``0``, the loop runs
+one episode at a time in :func:`robotsim._jit.object_paths_kernel`, computing each float
+as here; it needs cos/sin inside the loop, so it is only used where numba's (libm's)
+cos/sin give numpy's floats (:func:`robotsim._jit.trig_matches_numpy`).
 """
 
 from __future__ import annotations
 
 import math
+import os
+from types import ModuleType
 
 import numpy as np
 
@@ -97,6 +104,66 @@ class _FreeTest:
         return inside
 
 
+def _jit_kernels() -> ModuleType | None:
+    """:mod:`robotsim._jit` when numba imports (on the first call), ``ROBOTSIM_JIT`` is
+    not ``0`` and numba's cos/sin agree with numpy's here; else None."""
+    if os.environ.get("ROBOTSIM_JIT", "") == "0":
+        return None
+    from robotsim import _jit
+
+    return _jit if _jit.AVAILABLE and _jit.trig_matches_numpy() else None
+
+
+def _jit_paths(
+    jit: ModuleType,
+    free: _FreeTest,
+    start: np.ndarray,
+    heading0: np.ndarray,
+    turn_noise: np.ndarray,
+    side_u: np.ndarray,
+    config: SimConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`object_paths` by the compiled loop, from the same tables and draws."""
+    b = start.shape[0]
+    t_max = config.max_step
+    mt = config.object_max_turn
+    pa = config.object_probe_angle
+    v = config.object_speed
+    k = math.ceil(180.0 / mt)
+    fallback = np.array([s * j * mt for j in range(1, k + 1) for s in (1.0, -1.0)])
+    probes = np.array([s * j * pa for j in (1, 2, 3) for s in (1.0, -1.0)])
+    path = np.empty((b, t_max + 1, 2))
+    head = np.empty((b, t_max + 1))
+    jit.object_paths_kernel(
+        free.free,
+        free.base,
+        float(free.lo),
+        float(free.hi[0]),
+        float(free.hi[1]),
+        free.cs,
+        free.exact_div,
+        free.nc,
+        np.ascontiguousarray(start, dtype=np.float64),
+        np.ascontiguousarray(heading0, dtype=np.float64),
+        np.ascontiguousarray(config.object_turn_sd * turn_noise[:, :t_max], dtype=np.float64),
+        np.ascontiguousarray(
+            np.where(side_u[:, :t_max] < 0.5, 1 << probes.size, 0), dtype=np.int64
+        ),
+        float(config.object_turn_persistence),
+        float(mt),
+        float(v),
+        float(0.5 * v),
+        float(config.object_lookahead),
+        np.array((1.0 / 3.0, 2.0 / 3.0, 1.0)),
+        probes,
+        _turn_table(probes, mt),
+        fallback,
+        path,
+        head,
+    )
+    return path, head
+
+
 def object_paths(
     occupancy: np.ndarray,
     start: np.ndarray,
@@ -129,6 +196,9 @@ def object_paths(
     if b == 0:
         return np.empty((0, t_max + 1, 2)), np.empty((0, t_max + 1))
     free = _FreeTest(occupancy, config)
+    jit = _jit_kernels()
+    if jit is not None:
+        return _jit_paths(jit, free, start, heading0, turn_noise, side_u, config)
     base = free.base
     # Positions and headings are written step-major and transposed once at the end.
     path_t = np.empty((t_max + 1, 2, b))
