@@ -26,13 +26,14 @@ class EpisodeStreams:
     generators, e.g. one for a single episode).
     """
 
-    __slots__ = ("_gens", "_seqs")
+    __slots__ = ("_gens", "_parents", "_seqs")
 
     def __init__(
         self,
         seqs: Sequence[np.random.SeedSequence | None],
         gens: Sequence[np.random.Generator | None] | None = None,
     ) -> None:
+        self._parents = False  # _seqs hold the episode seeds, not yet their control child
         self._seqs = list(seqs)
         self._gens: list[np.random.Generator | None] = (
             [None] * len(self._seqs) if gens is None else list(gens)
@@ -42,10 +43,15 @@ class EpisodeStreams:
 
     @classmethod
     def from_seeds(cls, seeds: Sequence[int | np.random.SeedSequence]) -> EpisodeStreams:
-        """Child :data:`CONTROL_CHILD` of each episode seed (ints become ``SeedSequence(int)``)."""
+        """Child :data:`CONTROL_CHILD` of each episode seed (ints become ``SeedSequence(int)``);
+        the child is derived when the episode first draws."""
         from robotsim.world import seed_sequences
 
-        return cls([control_seed(s) for s in seed_sequences(seeds)])
+        out = cls([])
+        out._seqs = list(seed_sequences(seeds))
+        out._gens = [None] * len(out._seqs)
+        out._parents = True
+        return out
 
     @classmethod
     def of(cls, generators: Sequence[np.random.Generator]) -> EpisodeStreams:
@@ -60,12 +66,16 @@ class EpisodeStreams:
         if g is None:
             seq = self._seqs[i]
             assert seq is not None
+            if self._parents:
+                seq = control_seed(seq)
             g = self._gens[i] = np.random.default_rng(seq)
         return g
 
     def slice(self, lo: int, hi: int) -> EpisodeStreams:
         """Episodes ``lo .. hi-1`` as their own streams (generators made so far are shared)."""
-        return EpisodeStreams(self._seqs[lo:hi], self._gens[lo:hi])
+        out = EpisodeStreams(self._seqs[lo:hi], self._gens[lo:hi])
+        out._parents = self._parents
+        return out
 
 
 def control_seed(ss: np.random.SeedSequence) -> np.random.SeedSequence:

@@ -117,6 +117,7 @@ class BatchInference:
         self._firings = np.zeros((n_episodes, max(len(self._entries), 8)), dtype=np.int64)
         self._total = np.zeros(n_episodes, dtype=np.int64)
         self._pending = np.full(n_episodes, -1, dtype=np.int64)
+        self._n_pending = 0  # episodes in the middle of a sequence
         self._pos = np.zeros(n_episodes, dtype=np.int64)
         self._trace: Trace | None = [] if trace else None
         self._t = 0
@@ -227,12 +228,13 @@ class BatchInference:
         if x.shape != (b, len(self._names)):
             raise ValueError(f"states must have shape ({b}, {len(self._names)}), got {x.shape}")
         act = np.ones(b, dtype=bool) if active is None else np.asarray(active, dtype=bool)
-        out = np.tile(self._default, (b, 1))
+        out = np.empty((b, self._default.size), dtype=np.int64)
+        out[:] = self._default
         seq_info: tuple[int, int] | None = None
         seq_entry = -1
 
-        pend = act & (self._pending >= 0)
-        if pend.any():
+        pend = act & (self._pending >= 0) if self._n_pending else None
+        if pend is not None and pend.any():
             eps = np.flatnonzero(pend)
             e = self._pending[eps]
             out[eps] = self._flat[self._offset[e] + self._pos[eps]]
@@ -242,8 +244,9 @@ class BatchInference:
             self._pos[eps] += 1
             done = self._pos[eps] >= self._len[e]
             self._pending[eps[done]] = -1
+            self._n_pending -= int(done.sum())
 
-        dec = np.flatnonzero(act & ~pend)
+        dec = np.flatnonzero(act if pend is None else act & ~pend)
         decision: Decision | None = None
         ent_trace = -1
         if dec.size:
@@ -306,9 +309,11 @@ class BatchInference:
             self._firings[eps, e] += 1
             self._total[eps] += 1
             out[eps] = self._flat[self._offset[e]]
-            long = self._len[e] > 1
-            self._pending[eps[long]] = e[long]
-            self._pos[eps[long]] = 1
+            if self._flat.shape[0] > len(self._entries):  # some entry is a sequence
+                long = self._len[e] > 1
+                self._pending[eps[long]] = e[long]
+                self._pos[eps[long]] = 1
+                self._n_pending += int(long.sum())
             if self._trace is not None and fired.any() and self._len[e[0]] > 1:
                 seq_info = (1, int(self._len[e[0]]))
 
