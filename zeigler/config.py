@@ -12,7 +12,7 @@ __all__ = ["ZeiglerConfig"]
 
 Model = Literal["original", "modified"]
 NewRuleStrength = Literal["zero", "parent"]
-StrengthFrom = Literal["rating", "utility"]
+StrengthFrom = Literal["rating", "utility", "incumbent"]
 InitialSpace = Literal["random", "seed"]
 
 
@@ -45,7 +45,11 @@ class ZeiglerConfig:
         max_conditions: most conditions of a random first-population rule.
         strength_from: what a rule's strength (conflict-resolution order) is the
             normalised value of: its ``rating`` (SPEC D7) or its ``utility``,
-            credit per unit of utilization (docs/fidelity.md D7).
+            credit per unit of utilization (docs/fidelity.md D7); ``incumbent``:
+            the rules of the best-so-far set keep the strengths they ran with
+            there (D10: the set that was accepted is the set that runs again),
+            the others get their normalised utility scaled below the lowest of
+            those.
         max_span: when > 0, a random rule's interval spans at most this many
             further domain values (0: between two uniform values).
         initial_space: the first problem space is the seed rules plus random
@@ -76,9 +80,10 @@ class ZeiglerConfig:
     def __post_init__(self) -> None:
         if self.model not in ("original", "modified"):
             raise ZeiglerError(f"model must be 'original' or 'modified', not {self.model!r}")
-        if self.strength_from not in ("rating", "utility"):
+        if self.strength_from not in ("rating", "utility", "incumbent"):
             raise ZeiglerError(
-                f"strength_from must be 'rating' or 'utility', not {self.strength_from!r}"
+                "strength_from must be 'rating', 'utility' or 'incumbent', "
+                f"not {self.strength_from!r}"
             )
         if self.initial_space not in ("random", "seed"):
             raise ZeiglerError(

@@ -237,12 +237,12 @@ class Zeigler:
         pend.ev, pend.all_ids, pend.all_rules, pend.cr = ev, all_ids, all_rules, cr
         pend.n_covers = len(cover_ids)
         n = self.config.retest_problems
-        seeds = tuple(self.retest_seeds(g))
         if n and not self.history.entries:
             pend.retest = "first"
-            return [EvalRequest(self.task, all_rules, self.r0, seeds)]
+            return [EvalRequest(self.task, all_rules, self.r0, tuple(self.retest_seeds(g)))]
         if n and self.history.entries and cr > self.best_cr:
             pend.retest = "paired"
+            seeds = tuple(self.retest_seeds(g))
             return [
                 EvalRequest(self.task, all_rules, self.r0, seeds),
                 EvalRequest(self.task, self.best.rules, self.r0, seeds),
@@ -274,6 +274,8 @@ class Zeigler:
         ratings = {e.rule_id: e.rating for e in self.master}
         selected = select(next_mode, ratings, m, cfg.p_best, cfg.p_random, self.rng)
         strengths = normalised_strengths(self._strength_values())
+        if cfg.strength_from == "incumbent":
+            strengths = self._incumbent_strengths(strengths)
         for i in selected:
             e = self.master.get(i)
             if i in strengths:
@@ -312,6 +314,18 @@ class Zeigler:
             retest_cr=retest_cr,
             success=None if ev.success is None else float(np.mean(ev.success)),
         )
+
+    def _incumbent_strengths(self, normalised: dict[int, float]) -> dict[int, float]:
+        """Best-so-far rules keep the strengths they ran with; others rank below them."""
+        kept = {
+            rid: r.strength
+            for rid, r in zip(self._best_ids, self.best.rules, strict=False)
+            if rid in self.master
+        }
+        floor = min(kept.values(), default=1.0)
+        out = {rid: round(v * floor, STRENGTH_DECIMALS) for rid, v in normalised.items()}
+        out.update(kept)
+        return out
 
     def _strength_values(self) -> dict[int, float]:
         """The values strengths are normalised from (SPEC D7, ``config.strength_from``)."""

@@ -18,7 +18,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import queue
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -127,11 +129,63 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         raise ZeiglerError(f"{path}:{e.lineno}:{e.colno}: invalid JSON: {e.msg}") from e
 
 
+class BackgroundWriter:
+    """Writes files atomically, one after another in submission order, on a thread.
+
+    The caller encodes the text (a consistent snapshot) and goes on computing while
+    the write and its fsync happen; :meth:`flush` waits for everything submitted.
+    A failed write is raised (as a ZeiglerError) by the next :meth:`submit` or
+    :meth:`flush`, and nothing after it is written.
+    """
+
+    def __init__(self) -> None:
+        self._queue: queue.Queue[tuple[Path, str] | None] = queue.Queue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="rundir-writer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                if self._error is None:
+                    atomic_write_text(*item)
+            except BaseException as e:  # reported to the main thread
+                self._error = e
+            finally:
+                self._queue.task_done()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            e, self._error = self._error, None
+            raise ZeiglerError(f"cannot write the run directory: {e}") from e
+
+    def submit(self, path: Path, text: str) -> None:
+        self._raise()
+        self._queue.put((path, text))
+
+    def flush(self) -> None:
+        self._queue.join()
+        self._raise()
+
+    def close(self) -> None:
+        self.flush()
+        self._queue.put(None)
+        self._thread.join()
+
+
 class RunDirectory:
-    """One run's directory: configuration, checkpoint, history lines and rule files."""
+    """One run's directory: configuration, checkpoint, history lines and rule files.
+
+    With :meth:`write_in_background`, checkpoints, history and rule files are written
+    by a :class:`BackgroundWriter` (same order, each atomic); :meth:`flush` waits.
+    """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        self._writer: BackgroundWriter | None = None
         # history lines already encoded (the lines, then their texts): lines only grow
         self._lines: list[dict[str, Any]] = []
         self._line_texts: list[str] = []
@@ -191,6 +245,28 @@ class RunDirectory:
     def has_checkpoint(self) -> bool:
         return self.checkpoint_file.is_file()
 
+    def write_in_background(self) -> None:
+        """From now on, write files on a background thread (call :meth:`flush` at the end)."""
+        if self._writer is None:
+            self._writer = BackgroundWriter()
+
+    def flush(self) -> None:
+        """Wait until every file submitted so far is written (no-op when writing inline)."""
+        if self._writer is not None:
+            self._writer.flush()
+
+    def close(self) -> None:
+        """Flush and stop the background writer, if any."""
+        if self._writer is not None:
+            w, self._writer = self._writer, None
+            w.close()
+
+    def _write(self, path: Path, text: str) -> None:
+        if self._writer is None:
+            atomic_write_text(path, text)
+        else:
+            self._writer.submit(path, text)
+
     def save_checkpoint(self, state: dict[str, Any]) -> None:
         """Write the complete state atomically; ``state["history_lines"]``, if present, is
         also written out as ``history.jsonl`` (after the checkpoint).
@@ -200,12 +276,12 @@ class RunDirectory:
         """
         lines = state.get("history_lines")
         if lines is None:
-            atomic_write_json(self.checkpoint_file, state, compact=True)
+            self._write(self.checkpoint_file, dumps(state, compact=True))
             return
         texts = self._encode_lines(lines)
         frag = Fragment("[" + ",".join(texts) + "]")
-        atomic_write_json(self.checkpoint_file, {**state, "history_lines": frag}, compact=True)
-        atomic_write_text(self.history_file, "".join(t + "\n" for t in texts))
+        self._write(self.checkpoint_file, dumps({**state, "history_lines": frag}, compact=True))
+        self._write(self.history_file, "".join(t + "\n" for t in texts))
 
     def _encode_lines(self, lines: list[dict[str, Any]]) -> list[str]:
         known = len(self._lines)
@@ -273,5 +349,5 @@ class RunDirectory:
         if not name or Path(name).name != name or name.startswith("."):
             raise ZeiglerError(f"bad rule file name {name!r}")
         target = self.path / name
-        atomic_write_text(target, text)
+        self._write(target, text)
         return target

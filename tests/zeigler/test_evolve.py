@@ -216,3 +216,23 @@ def test_pursuit_learns_quickly() -> None:
     best = task.evaluate(z.best.rules, (), held).credit.mean()
     assert z.best_cr > first + 10
     assert best > 50
+
+
+def test_incumbent_strengths_keep_the_best_sets_strengths() -> None:
+    """strength_from="incumbent": best-so-far rules run again with the strengths they
+    ran with; every other selected rule ranks below the lowest of them."""
+    cfg = SMALL.replace(strength_from="incumbent")
+    z = Zeigler("p", seed_set(), PursuitTask(), cfg, np.random.SeedSequence(21))
+    for _ in range(4):
+        z.step()
+        ids = z._best_ids  # aligned with z.best.rules (some may have been weeded since)
+        kept = {i: r.strength for i, r in zip(ids, z.best.rules, strict=True) if i in z.master}
+        floor = min(kept.values())
+        for rid in z.space_ids:
+            e = z.master.get(rid)
+            if rid in kept:
+                assert e.rule.strength == kept[rid]
+            elif e.created < z.generation:  # selected (not made this generation)
+                assert e.rule.strength <= floor
+    with pytest.raises(ZeiglerError):
+        ZeiglerConfig(strength_from="nonsense")  # type: ignore[arg-type]

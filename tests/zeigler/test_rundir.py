@@ -94,3 +94,19 @@ def test_fragments_give_the_same_checkpoint_text() -> None:
         z.feedback([z.best_rule_ids()[0]], [1.25])
         plain = dumps({"s": z.state_dict(), "n": "\x00"}, compact=True)
         assert dumps({"s": z.state_dict(fragments=True), "n": "\x00"}, compact=True) == plain
+
+
+def test_background_writes_land_in_order_and_failures_surface(tmp_path: Path) -> None:
+    rd = RunDirectory.create(tmp_path / "run", {"x": 1})
+    rd.write_in_background()
+    for k in range(20):  # the last submission of a file wins
+        rd.save_checkpoint({"k": k, "history_lines": [{"generation": g} for g in range(k + 1)]})
+    rd.flush()
+    assert read_json(rd.checkpoint_file)["k"] == 19
+    assert len(rd.read_history()) == 20
+    (tmp_path / "run" / "a.rule").mkdir()  # a directory in the way: the rename fails
+    rd.write_rule_file("a.rule", "x\n")
+    with pytest.raises(ZeiglerError, match="cannot write the run directory"):
+        rd.flush()
+    rd.close()
+    assert read_json(rd.checkpoint_file)["k"] == 19  # nothing lost

@@ -368,6 +368,7 @@ def run(args: argparse.Namespace) -> int:
             rd = RunDirectory.create(
                 rd.path, _run_config(r.species, r.zcfg, r.coevo, r.seed, r.generations, r.sim)
             )
+        rd.write_in_background()  # the next generation computes while files are written
         display = make_display(quiet=args.quiet)
         stop.on_request = lambda: display.message(
             "Ctrl-C: stopping after this generation (press again to abort at once)"
@@ -393,10 +394,12 @@ def run(args: argparse.Namespace) -> int:
                     lines.extend(history_lines(last))
                     _save(rd, co, lines, r.generations)
                     display.update(last)
+                if lines:  # the state the last checkpoint holds
+                    _write_rule_files(rd, co, names)
             finally:
                 display.stop()
+                rd.close()  # everything submitted is on disk before curves and the summary
         if lines:
-            _write_rule_files(rd, co, names)
             curves.draw(lines)
     out = sys.stdout
     if stop.requested and co.generation < r.generations:
