@@ -188,7 +188,8 @@ def cli_run(generations: int, workers: int, extra: tuple[str, ...] = ()) -> dict
         for line in hist.read_text(encoding="utf-8").splitlines():
             d = json.loads(line)
             g = int(d["generation"])
-            per_gen[g] = per_gen.get(g, 0.0) + float(d.get("wall_s") or 0.0)
+            # the instances of a step share one phase (each line carries its wall time)
+            per_gen[g] = max(per_gen.get(g, 0.0), float(d.get("wall_s") or 0.0))
         return {
             "generations": generations,
             "workers": workers,
@@ -427,7 +428,10 @@ def _print_table(res: dict[str, Any]) -> None:
                 f"{e['evaluate_s']:>8.3f}{e['evaluate_over_ref']:>7.2f}"
                 f"{e['ms_per_problem']:>11.2f}{e['robot_steps']:>13}{e['us_per_robot_step']:>9.1f}"
             )
-    print(f"\npeak RSS: {res['peak_rss_mb']:.0f} MB")
+    print(
+        f"\npeak RSS: {res['peak_rss_mb']:.0f} MB (the full run; short runs, process trees "
+        f"with --workers 2 included: {res['peak_rss_mb_short_runs']:.0f} MB)"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -478,7 +482,11 @@ def main(argv: list[str] | None = None) -> int:
         "short": [_public(r) for r in short],
         "short_all_wall_s": {str(w): [r["wall_s"] for r in runs[w]] for w in (1, 2)},
     }
-    peaks = [r["peak_rss_mb"] for r in short] + [r["peak_rss_tree_mb"] for r in short]
+    # peak_rss_mb: the full experiment's (serial) run, main process and tree alike;
+    # the short runs' (with --workers 2: main process, fork server, two workers) apart
+    short_peaks = [r["peak_rss_mb"] for r in short] + [r["peak_rss_tree_mb"] for r in short]
+    res["peak_rss_mb_short_runs"] = max(short_peaks)
+    peaks: list[float] = []
     if not args.no_full:
         full = cli_run(args.full, 1)
         res["full"] = _public(full)
@@ -514,7 +522,7 @@ def main(argv: list[str] | None = None) -> int:
             for e in eval_points(base_co, args.quick)
         ]
     self_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    res["peak_rss_mb"] = max(peaks)
+    res["peak_rss_mb"] = max(peaks or short_peaks)
     res["peak_rss_mb_bench_process"] = self_mb
     res["ratios"] = {
         "short_serial_over_ref": short[0]["wall_s"] / ref["batch_s"],

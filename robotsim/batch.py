@@ -28,7 +28,7 @@ from robotsim.sensors import (
 )
 from robotsim.streams import EpisodeStreams
 from robotsim.tasks import Failure, Task, get_task, payoff, progress
-from robotsim.world import Scenarios, SeedLike, generate_scenarios
+from robotsim.world import Scenarios, SeedLike, scenarios_for
 
 __all__ = ["BatchSim", "EpisodeResults", "Trajectories", "run_episodes"]
 
@@ -332,7 +332,7 @@ def run_episodes(
     episode's result does not depend on the batch it runs in.
     """
     cfg = config or SimConfig()
-    sim = BatchSim(task, generate_scenarios(seeds, cfg), cfg, record=record)
+    sim = BatchSim(task, scenarios_for(seeds, cfg), cfg, record=record)
     controller.reset(EpisodeStreams.from_seeds(seeds))
     while not sim.done:
         obs = sim.observe()

@@ -16,7 +16,15 @@ import numpy as np
 from robotsim.config import SimConfig
 from robotsim.target import object_paths
 
-__all__ = ["Scenarios", "SeedLike", "controller_rng", "generate_scenarios", "seed_sequences"]
+__all__ = [
+    "Scenarios",
+    "SeedLike",
+    "controller_rng",
+    "generate_scenarios",
+    "scenarios_for",
+    "seed_sequences",
+    "take",
+]
 
 SeedLike = int | np.random.SeedSequence
 
@@ -63,6 +71,37 @@ class Scenarios:
             self.normals[sl],
             self.uniforms[sl],
         )
+
+
+def take(sc: Scenarios, rows: np.ndarray) -> Scenarios:
+    """The scenarios of episodes ``rows`` (indices into ``sc``, repeats allowed)."""
+    return Scenarios(
+        sc.occupancy[rows],
+        sc.robot_start[rows],
+        sc.robot_heading[rows],
+        sc.object_path[rows],
+        sc.object_heading[rows],
+        sc.normals[rows],
+        sc.uniforms[rows],
+    )
+
+
+def scenarios_for(seeds: Sequence[SeedLike], config: SimConfig) -> Scenarios:
+    """:func:`generate_scenarios`, drawing each distinct seed once: a seed given twice
+    (the same ``SeedSequence`` object, or the same int) gets the same episode, so
+    e.g. a paired re-test of two rule sets on the same problems builds them once."""
+    first: dict[object, int] = {}
+    rows = np.empty(len(seeds), dtype=np.intp)
+    unique: list[SeedLike] = []
+    for i, s in enumerate(seeds):
+        key: object = ("int", int(s)) if isinstance(s, int | np.integer) else id(s)
+        k = first.get(key)
+        if k is None:
+            k = first[key] = len(unique)
+            unique.append(s)
+        rows[i] = k
+    sc = generate_scenarios(unique, config)
+    return sc if len(unique) == len(seeds) else take(sc, rows)
 
 
 def seed_sequences(seeds: Sequence[SeedLike]) -> list[np.random.SeedSequence]:

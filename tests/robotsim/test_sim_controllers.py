@@ -120,3 +120,14 @@ def test_grouped_controller_gives_each_part_its_rows() -> None:
     np.testing.assert_array_equal(both.payoff, np.concatenate([a.payoff, b.payoff]))
     np.testing.assert_array_equal(both.failure, np.concatenate([a.failure, b.failure]))
     np.testing.assert_array_equal(both.bumps, np.concatenate([a.bumps, b.bumps]))
+
+
+def test_a_seed_given_twice_is_the_same_episode_built_once() -> None:
+    ss = [np.random.SeedSequence(5, spawn_key=(k,)) for k in range(3)]
+    seeds = [ss[0], ss[1], ss[0], 7, ss[2], 7]
+    both = run_episodes("combined", RandomController(), seeds, record=True)
+    alone = [run_episodes("combined", RandomController(), [s], record=True) for s in seeds]
+    for i, one in enumerate(alone):
+        assert both.payoff[i] == one.payoff[0]
+        assert both.trajectories is not None and one.trajectories is not None
+        np.testing.assert_array_equal(both.trajectories.robot[i], one.trajectories.robot[0])
