@@ -242,9 +242,10 @@ class CompiledMatcher:
         self._points: list[np.ndarray] = []
         row_blocks: list[np.ndarray] = []
         self._row_base: list[int] = []
-        self._py: list[tuple[str, dict[int, int], list[int], list[int]]] = []
+        # single-state tables (Python ints), made on first use: batched runs never need them
+        self._py_tables: list[tuple[str, dict[int, int], list[int], list[int]]] | None = None
         base = 0
-        for k, name in enumerate(names):
+        for k in range(len(names)):
             ck = constrained[:, k]
             if not ck.any():
                 continue
@@ -262,14 +263,6 @@ class CompiledMatcher:
             self._row_base.append(base)
             row_blocks.append(words)
             base += words.shape[0]
-            ints = [int.from_bytes(r.tobytes(), "little") for r in words]
-            d = schema.sensors[k].domain
-            by_value: dict[int, int] = {}
-            if (d.hi - d.lo) // d.step + 1 + len(d.extra) <= _DENSE_LIMIT:
-                dom = d.values
-                seg_of = np.searchsorted(pts, np.asarray(dom, dtype=np.int64), side="right")
-                by_value = {int(v): ints[int(j)] for v, j in zip(dom, seg_of, strict=True)}
-            self._py.append((name, by_value, ints, pts.tolist()))
         self._rows = (
             np.concatenate(row_blocks)
             if row_blocks
@@ -426,6 +419,27 @@ class CompiledMatcher:
         return out
 
     # ----------------------------------------------------------- single state
+
+    @property
+    def _py(self) -> list[tuple[str, dict[int, int], list[int], list[int]]]:
+        """Per constrained sensor: name, value -> row int (dense domains), row ints, points."""
+        if self._py_tables is None:
+            tables = []
+            names = self.schema.sensor_names
+            for j, k in enumerate(self._cols):
+                lo = self._row_base[j]
+                pts = self._points[j]
+                words = self._rows[lo : lo + pts.size + 1]
+                ints = [int.from_bytes(r.tobytes(), "little") for r in words]
+                d = self.schema.sensors[k].domain
+                by_value: dict[int, int] = {}
+                if (d.hi - d.lo) // d.step + 1 + len(d.extra) <= _DENSE_LIMIT:
+                    dom = d.values
+                    seg_of = np.searchsorted(pts, np.asarray(dom, dtype=np.int64), side="right")
+                    by_value = {int(v): ints[int(i)] for v, i in zip(dom, seg_of, strict=True)}
+                tables.append((names[k], by_value, ints, pts.tolist()))
+            self._py_tables = tables
+        return self._py_tables
 
     def mask(self, state: Mapping[str, int]) -> int:
         """Matching rules of one state as a Python int, bit p = priority position p."""
