@@ -33,6 +33,7 @@ from zeigler.history import HistoryEntry, RuleHistory
 from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json
 from zeigler.operators import generate_rules, rule_key
 from zeigler.population import initial_population
+from zeigler.rundir import Fragment, canonical
 from zeigler.selection import select
 from zeigler.task import EvalRequest, Evaluation, Task, evaluate_requests
 from zeigler.weeding import weed
@@ -150,6 +151,7 @@ class Zeigler:
         self._best_n = 0
         self._mode: Mode = "best"
         self._pending: _Pending | None = None
+        self._seed_text: tuple[RuleSet, str] | None = None  # the seed's JSON, for checkpoints
 
         population = initial_population(
             seed.rules,
@@ -422,7 +424,7 @@ class Zeigler:
             "format": STATE_FORMAT,
             "name": self.name,
             "config": self.config.to_json(),
-            "seed": rule_set_to_json(self.seed),
+            "seed": self._seed_fragment() if fragments else rule_set_to_json(self.seed),
             "entropy": str(self._entropy),
             "spawn_key": list(self._spawn_key),
             "rng": {
@@ -435,13 +437,19 @@ class Zeigler:
             "generation": self.generation,
             "mode": self._mode,
             "master": self.master.to_json_fragment() if fragments else self.master.to_json(),
-            "history": self.history.to_json(),
+            "history": self.history.to_json_fragment() if fragments else self.history.to_json(),
             "best_ids": list(self._best_ids),
             "best_cr": None if math.isinf(self.best_cr) else self.best_cr,
             "best_sum": self._best_sum,
             "best_n": self._best_n,
             "space_ids": list(self.space_ids),
         }
+
+    def _seed_fragment(self) -> Fragment:
+        cached = self._seed_text
+        if cached is None or cached[0] is not self.seed:
+            cached = self._seed_text = (self.seed, canonical(rule_set_to_json(self.seed)))
+        return Fragment(cached[1])
 
     @classmethod
     def from_state_dict(cls, d: dict[str, Any], task: Task) -> Zeigler:
@@ -481,6 +489,7 @@ class Zeigler:
             self._best_n = int(d["best_n"])
             self.space_ids = tuple(int(i) for i in d["space_ids"])
             self._pending = None
+            self._seed_text = None
         except (KeyError, TypeError, ValueError) as e:
             raise ZeiglerError(f"corrupt saved species state: {e}") from e
         for i in self.space_ids:

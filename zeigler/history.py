@@ -8,6 +8,7 @@ from typing import Any
 
 from rulelang.ast import Rule
 from zeigler.master import rule_from_json, rule_to_json
+from zeigler.rundir import Fragment, canonical
 
 __all__ = ["HistoryEntry", "RuleHistory"]
 
@@ -56,6 +57,7 @@ class RuleHistory:
     def __init__(self, entries: tuple[HistoryEntry, ...] = ()) -> None:
         self._entries: list[HistoryEntry] = list(entries)
         self._json: list[dict[str, Any]] = []  # to_json() of the entries so far (immutable)
+        self._texts: list[str] = []  # their canonical JSON texts
 
     def append(self, entry: HistoryEntry) -> None:
         self._entries.append(entry)
@@ -79,6 +81,12 @@ class RuleHistory:
         """Every entry as JSON (entries never change, so each is encoded once)."""
         self._json.extend(e.to_json() for e in self._entries[len(self._json) :])
         return list(self._json)
+
+    def to_json_fragment(self) -> Fragment:
+        """:meth:`to_json` as ready JSON text, each entry's text made once."""
+        self.to_json()
+        self._texts.extend(canonical(d) for d in self._json[len(self._texts) :])
+        return Fragment("[" + ",".join(self._texts) + "]")
 
     @classmethod
     def from_json(cls, d: list[dict[str, Any]]) -> RuleHistory:
