@@ -23,6 +23,7 @@ Reading semantics, shared by the compiled and the reference matcher:
 from __future__ import annotations
 
 import enum
+import os
 from bisect import bisect_right
 from collections.abc import Mapping, Sequence
 
@@ -155,6 +156,21 @@ def reference_winner(
 ) -> int:
     """The winning rule's index by plain Python (:class:`ReferenceMatcher`), or -1."""
     return ReferenceMatcher(rules, strategy).winner(state, u=u)
+
+
+def _use_jit() -> bool:
+    """The numba kernel (``rulelang._jit``) is installed and not switched off."""
+    if os.environ.get("RULELANG_JIT", "") == "0":
+        return False
+    global _JIT_AVAILABLE
+    if _JIT_AVAILABLE is None:
+        from rulelang import _jit
+
+        _JIT_AVAILABLE = _jit.AVAILABLE
+    return _JIT_AVAILABLE
+
+
+_JIT_AVAILABLE: bool | None = None
 
 
 def lowest_set_bit(words: np.ndarray) -> np.ndarray:
@@ -348,6 +364,21 @@ class CompiledMatcher:
             return out
         if not self._cols:
             out[:] = self._order_list[0]
+            return out
+        if self._dense and _use_jit():
+            from rulelang import _jit
+
+            _jit.match_first_dense(
+                np.ascontiguousarray(x),
+                self._cols_arr,
+                self._vmin,
+                np.asarray(self._vmax_off, dtype=np.int64),
+                np.asarray(self._lut_off, dtype=np.int64),
+                self._lut,
+                self._rows,
+                self.order,
+                out,
+            )
             return out
         g = self._row_index(x)
         # Block 1: word 0 alone, from a contiguous 1-D copy (the cheapest gather).

@@ -298,3 +298,34 @@ def test_large_random_rule_sets_agree_with_reference(p: float) -> None:
         want = [ref.winner(s) for s in states]
         assert m.match_batch(x).tolist() == want
         assert [m.winner(s) for s in states] == want
+
+
+@pytest.mark.parametrize("p", [0.15, 0.7], ids=["general", "specific"])
+def test_numba_and_numpy_match_batch_agree(p: float, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The optional numba kernel (rulelang._jit) gives the numpy path's answers exactly."""
+    from rulelang import _jit
+
+    if not _jit.AVAILABLE:
+        pytest.skip("numba not installed (the `fast` extra)")
+    rng = np.random.default_rng(int(p * 1000))
+    schema = Schema(
+        tuple(Variable(f"s_{i}", Domain(0, 100, 10, (120,))) for i in range(6)), ACTIONS
+    )
+    for n in (1, 63, 64, 65, 700):
+        rules = []
+        for _ in range(n):
+            conds = []
+            for v in schema.sensors:
+                if rng.random() < p:
+                    vals = v.domain.values
+                    i, j = sorted(rng.integers(len(vals), size=2).tolist())
+                    conds.append(Condition(v.name, vals[i], vals[j]))
+            rules.append(Rule(tuple(conds), (), float(rng.integers(0, 20)) / 4))
+        x = rng.integers(-20, 140, size=(257, 6))  # off-domain readings too
+        for strategy in STRATEGIES:
+            m = CompiledMatcher(rules, schema, order=strategy)
+            monkeypatch.setenv("RULELANG_JIT", "0")
+            plain = m.match_batch(x)
+            monkeypatch.setenv("RULELANG_JIT", "1")
+            fast = m.match_batch(x)
+            assert fast.tolist() == plain.tolist()
