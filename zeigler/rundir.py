@@ -21,6 +21,7 @@ import os
 import queue
 import tempfile
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -132,14 +133,15 @@ def read_json(path: str | os.PathLike[str]) -> Any:
 class BackgroundWriter:
     """Writes files atomically, one after another in submission order, on a thread.
 
-    The caller encodes the text (a consistent snapshot) and goes on computing while
-    the write and its fsync happen; :meth:`flush` waits for everything submitted.
-    A failed write is raised (as a ZeiglerError) by the next :meth:`submit` or
-    :meth:`flush`, and nothing after it is written.
+    The caller hands over a consistent snapshot (text, or a job that encodes one) and
+    goes on computing while the encoding, the write and its fsync happen — with
+    worker processes the main process would only wait meanwhile. :meth:`flush` waits
+    for everything submitted. A failed write is raised (as a ZeiglerError) by the
+    next :meth:`submit` or :meth:`flush`, and nothing after it is written.
     """
 
     def __init__(self) -> None:
-        self._queue: queue.Queue[tuple[Path, str] | None] = queue.Queue()
+        self._queue: queue.Queue[Callable[[], None] | None] = queue.Queue()
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="rundir-writer", daemon=True)
         self._thread.start()
@@ -151,7 +153,7 @@ class BackgroundWriter:
                 if item is None:
                     return
                 if self._error is None:
-                    atomic_write_text(*item)
+                    item()
             except BaseException as e:  # reported to the main thread
                 self._error = e
             finally:
@@ -163,8 +165,11 @@ class BackgroundWriter:
             raise ZeiglerError(f"cannot write the run directory: {e}") from e
 
     def submit(self, path: Path, text: str) -> None:
+        self.submit_job(lambda: atomic_write_text(path, text))
+
+    def submit_job(self, job: Callable[[], None]) -> None:
         self._raise()
-        self._queue.put((path, text))
+        self._queue.put(job)
 
     def flush(self) -> None:
         self._queue.join()
@@ -278,10 +283,19 @@ class RunDirectory:
         if lines is None:
             self._write(self.checkpoint_file, dumps(state, compact=True))
             return
-        texts = self._encode_lines(lines)
-        frag = Fragment("[" + ",".join(texts) + "]")
-        self._write(self.checkpoint_file, dumps({**state, "history_lines": frag}, compact=True))
-        self._write(self.history_file, "".join(t + "\n" for t in texts))
+        snapshot = list(lines)  # the caller goes on appending to its list
+
+        def job() -> None:
+            texts = self._encode_lines(snapshot)
+            frag = Fragment("[" + ",".join(texts) + "]")
+            ck = dumps({**state, "history_lines": frag}, compact=True)
+            atomic_write_text(self.checkpoint_file, ck)
+            atomic_write_text(self.history_file, "".join(t + "\n" for t in texts))
+
+        if self._writer is None:
+            job()
+        else:  # encoded on the writer thread too (``state`` must be a snapshot)
+            self._writer.submit_job(job)
 
     def _encode_lines(self, lines: list[dict[str, Any]]) -> list[str]:
         known = len(self._lines)
