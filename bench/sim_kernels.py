@@ -15,6 +15,10 @@ Usage: ``.venv/bin/python bench/sim_kernels.py [--repeat 7] [--json]`` (about 10
 * the numba kernels (``robotsim._jit``, when numba is installed): ``jit_ms`` for the
   compiled ray walk and object path loop, and ``generate_scenarios`` as a whole with
   and without them; ``current_ms`` is then the numpy code (run with ``ROBOTSIM_JIT=0``).
+* ``BatchSim`` episodes (observe + step until done, replaying a reactive run's actions,
+  so neither the controller nor the worlds' generation is timed) for B = 60, 180, 300:
+  numpy (``current_ms``), with the ray-walk kernel only (``rays_jit_ms``, the fused
+  kernels turned off) and with the fused observe/step kernels (``jit_ms``).
 
 Every figure is the best of ``--repeat`` rounds, the implementations taking turns within
 a round; each case also checks that they give the very same floats. Ratios are
@@ -34,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from robotsim import ReactiveController, SimConfig, _jit, generate_scenarios, run_episodes
+from robotsim import BatchSim, ReactiveController, SimConfig, _jit, generate_scenarios, run_episodes
 from robotsim.sensors import PaddedGrid, _jit_rays, _merge_rays, _walk_rays, cast_rays
 from robotsim.target import _FreeTest, _jit_paths, object_paths
 
@@ -402,6 +406,66 @@ def bench_scenarios(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[
     return out
 
 
+def bench_batchsim(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str, Any]]:
+    """Whole episodes of BatchSim.observe + step, the recorded actions of a reactive run
+    replayed: numpy, the ray-walk kernel alone, the fused kernels (when they run here)."""
+    out = []
+    for b in sizes:
+        seeds = list(range(20_000, 20_000 + b))
+        sc = generate_scenarios(seeds, cfg)
+        tasks = ["avoid", "track", "combined"] * (b // 3) + ["combined"] * (b % 3)
+        res = run_episodes(tasks, ReactiveController(cfg), seeds, cfg, record=True)
+        assert res.trajectories is not None
+        acts = res.trajectories.actions
+
+        def episode(sc: Any = sc, tasks: list[str] = tasks, acts: np.ndarray = acts) -> Any:
+            sim = BatchSim(tasks, sc, cfg)
+            while not sim.done:
+                sim.observe()
+                sim.step(acts[:, sim.t])
+            return sim.results()
+
+        def rays_jit() -> Any:
+            os.environ["ROBOTSIM_JIT"] = "1"
+            fused = _jit.fused_enabled
+            _jit.fused_enabled = lambda: False
+            try:
+                return episode()
+            finally:
+                _jit.fused_enabled = fused
+                os.environ["ROBOTSIM_JIT"] = "0"
+
+        def fused() -> Any:
+            os.environ["ROBOTSIM_JIT"] = "1"
+            try:
+                return episode()
+            finally:
+                os.environ["ROBOTSIM_JIT"] = "0"
+
+        fns: list[Callable[[], Any]] = [episode] + (
+            [rays_jit] + ([fused] if JIT_PATHS else []) if JIT else []
+        )
+        t_cur, *t_jit = race(fns, repeat, 1)
+        want = episode()
+        fields = ("payoff", "steps_survived", "failure", "distance", "max_displacement", "bumps")
+        row: dict[str, Any] = {
+            "kernel": "BatchSim",
+            "case": "observe+step",
+            "episodes": b,
+            "current_ms": 1e3 * t_cur,
+            "identical": all(
+                same_floats(getattr(f(), n), getattr(want, n)) for f in fns for n in fields
+            ),
+        }
+        if t_jit:
+            row["rays_jit_ms"] = 1e3 * t_jit[0]
+            row.update(jit_figures(t_cur, t_jit[1:]))
+            if len(t_jit) > 1:
+                row["ratio_rays_jit_over_jit"] = t_jit[0] / t_jit[1]
+        out.append(row)
+    return out
+
+
 def jit_figures(t_cur: float, t_jit: list[float]) -> dict[str, float]:
     """The jit time and the numpy / jit ratio, when the kernel ran."""
     if not t_jit:
@@ -420,6 +484,7 @@ def main(argv: list[str] | None = None) -> int:
     rows += bench_object([60, 180], args.repeat, SimConfig(obstacle_density=0.3))
     if JIT_PATHS:
         rows += bench_scenarios([60, 180], args.repeat, cfg)
+    rows += bench_batchsim([60, 180, 300], args.repeat, cfg)
     if args.json:
         json.dump(rows, sys.stdout, indent=2)
         print()
@@ -438,6 +503,12 @@ def main(argv: list[str] | None = None) -> int:
                     f" | jit {r['jit_ms']:7.3f} ms"
                     f" | current/jit {r['ratio_current_over_jit']:5.1f}x"
                     if "jit_ms" in r
+                    else ""
+                )
+                + (
+                    f" | rays-jit {r['rays_jit_ms']:7.3f} ms"
+                    f" | rays-jit/jit {r['ratio_rays_jit_over_jit']:5.1f}x"
+                    if "ratio_rays_jit_over_jit" in r
                     else ""
                 )
                 + f" | identical {r['identical']}"

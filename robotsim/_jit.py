@@ -1,5 +1,8 @@
-"""Optional numba kernels for the simulator's hot loops: the ray walk (SPEC §2) and the
-object's path (SPEC D11).
+"""Optional numba kernels for the simulator's hot loops: the ray walk (SPEC §2), the
+object's path (SPEC D11) and the batch simulator's per-step work (SPEC §2, §4):
+:func:`observe_kernel` / :func:`object_obs_kernel` for ``BatchSim.observe`` and
+:func:`step_kernel` / :func:`loss_kernel` for ``BatchSim.step``, each pair with numpy's
+``arctan2`` called between them (numpy's SIMD arctan2 is not libm's here).
 
 Each kernel is a plain loop doing the numpy reference's IEEE operations one value at a
 time, in the same order, so the results are the very same floats (no fastmath: LLVM
@@ -30,9 +33,14 @@ import numpy as np
 
 __all__ = [
     "AVAILABLE",
+    "fused_enabled",
     "kernels_enabled",
+    "loss_kernel",
     "numpy_mod",
+    "object_obs_kernel",
     "object_paths_kernel",
+    "observe_kernel",
+    "step_kernel",
     "trig_matches_numpy",
     "walk_rays_kernel",
 ]
@@ -118,6 +126,70 @@ def _floor_divide(a: float, b: float) -> float:
 
 
 @_njit
+def _walk_one(
+    flat: np.ndarray,
+    plane: int,
+    stride: int,
+    c: float,
+    episode: int,
+    xi: float,
+    yi: float,
+    dx: float,
+    dy: float,
+    li: float,
+) -> float:
+    """One ray of ``robotsim.sensors._walk_rays``: its hit distance, ``inf`` beyond ``li``.
+
+    Crossing times are ``(b - x) / d`` with the boundary ``b`` a running sum, x stepping
+    first on ties; the reported time is ``np.minimum(tmx, tmy)`` as in the numpy walk.
+    Cell reads clip like ``take``.
+    """
+    last = flat.shape[0] - 1
+    ix = np.int64(math.floor(xi / c))
+    iy = np.int64(math.floor(yi / c))
+    cell = episode * plane + (1 + stride) + iy * stride + ix
+    if flat[min(max(cell, 0), last)]:
+        return 0.0
+    if dx == 0.0:
+        dx = _TINY
+    if dy == 0.0:
+        dy = _TINY
+    if dx > 0.0:
+        bx = np.float64(ix + 1) * c
+        sbx = c
+        scx = 1
+    else:
+        bx = np.float64(ix) * c
+        sbx = -c
+        scx = -1
+    if dy > 0.0:
+        by = np.float64(iy + 1) * c
+        sby = c
+        scy = stride
+    else:
+        by = np.float64(iy) * c
+        sby = -c
+        scy = -stride
+    tmx = (bx - xi) / dx
+    tmy = (by - yi) / dy
+    while True:
+        # Only the crossing time of the axis stepped along changes (same division).
+        t = _min(tmx, tmy)
+        if tmx <= tmy:
+            bx += sbx
+            cell += scx
+            tmx = (bx - xi) / dx
+        else:
+            by += sby
+            cell += scy
+            tmy = (by - yi) / dy
+        if not t <= li:
+            return np.inf
+        if flat[min(max(cell, 0), last)]:
+            return t
+
+
+@_njit
 def walk_rays_kernel(
     flat: np.ndarray,
     plane: int,
@@ -131,65 +203,15 @@ def walk_rays_kernel(
     length: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """``robotsim.sensors._walk_rays`` one ray at a time, into ``out``.
+    """``robotsim.sensors._walk_rays`` one ray at a time (:func:`_walk_one`), into ``out``.
 
     ``dx_all``, ``dy_all`` are the numpy-computed direction cosines; ``length`` and the
-    other per-ray inputs are ``(N,)`` arrays. Crossing times are ``(b - x) / d`` with the
-    boundary ``b`` a running sum, x stepping first on ties; the reported time is
-    ``np.minimum(tmx, tmy)`` as in the numpy walk. Cell reads clip like ``take``.
+    other per-ray inputs are ``(N,)`` arrays.
     """
-    last = flat.shape[0] - 1
     for i in range(x.shape[0]):
-        xi = x[i]
-        yi = y[i]
-        ix = np.int64(math.floor(xi / c))
-        iy = np.int64(math.floor(yi / c))
-        cell = episode[i] * plane + (1 + stride) + iy * stride + ix
-        if flat[min(max(cell, 0), last)]:
-            out[i] = 0.0
-            continue
-        dx = dx_all[i]
-        dy = dy_all[i]
-        if dx == 0.0:
-            dx = _TINY
-        if dy == 0.0:
-            dy = _TINY
-        if dx > 0.0:
-            bx = np.float64(ix + 1) * c
-            sbx = c
-            scx = 1
-        else:
-            bx = np.float64(ix) * c
-            sbx = -c
-            scx = -1
-        if dy > 0.0:
-            by = np.float64(iy + 1) * c
-            sby = c
-            scy = stride
-        else:
-            by = np.float64(iy) * c
-            sby = -c
-            scy = -stride
-        li = length[i]
-        tmx = (bx - xi) / dx
-        tmy = (by - yi) / dy
-        while True:
-            # Only the crossing time of the axis stepped along changes (same division).
-            t = _min(tmx, tmy)
-            if tmx <= tmy:
-                bx += sbx
-                cell += scx
-                tmx = (bx - xi) / dx
-            else:
-                by += sby
-                cell += scy
-                tmy = (by - yi) / dy
-            if not t <= li:
-                out[i] = np.inf
-                break
-            if flat[min(max(cell, 0), last)]:
-                out[i] = t
-                break
+        out[i] = _walk_one(
+            flat, plane, stride, c, episode[i], x[i], y[i], dx_all[i], dy_all[i], length[i]
+        )
 
 
 @_njit
@@ -363,3 +385,277 @@ def trig_matches_numpy() -> bool:
     _cos_sin(a, got)
     want = np.stack([np.cos(a), np.sin(a)])
     return bool(got.tobytes() == want.tobytes())
+
+
+def fused_enabled() -> bool:
+    """True when the fused observe/step kernels may run: :func:`kernels_enabled` and
+    numba's cos and sin give numpy's floats here (:func:`trig_matches_numpy`).
+
+    The object's bearing is numpy's ``arctan2`` in every case, called between two
+    kernels: numpy may use its own SIMD arctan2 (AVX-512 here), whose last bits differ
+    from libm's on some inputs.
+    """
+    return kernels_enabled() and trig_matches_numpy()
+
+
+@_njit
+def _quantise(d: float, seen: bool, step: float, limit: float, no_obstacle: int) -> int:
+    """``robotsim.sensors.quantise`` on one reading."""
+    if not seen:
+        return no_obstacle
+    q = _min(_max(d, 0.0), limit)
+    q = _min(np.floor(q / step + 0.5) * step, limit)
+    return int(q)
+
+
+@_njit
+def _object_offset(rx: float, ry: float, ox: float, oy: float, r: int, out: np.ndarray) -> None:
+    """``robotsim.sensors.object_view``'s ``dy``, ``dx`` and distance into ``out[:, r]``."""
+    dx = ox - rx
+    dy = oy - ry
+    out[0, r] = dy
+    out[1, r] = dx
+    out[2, r] = np.sqrt(dx * dx + dy * dy)
+
+
+@_njit
+def _object_which(
+    atan: float, heading: float, dist: float, n: int, w: float, half: float, rng: float
+) -> int:
+    """``robotsim.sensors.object_view``'s sensor (-1 for none) from ``arctan2(dy, dx)``."""
+    bearing = atan / _DEG
+    rel = numpy_mod(bearing - heading + 180.0, 360.0) - 180.0
+    if not np.isfinite(rel):
+        rel = 360.0
+    pos = int(np.floor((half - rel) / w))
+    if pos >= 0 and pos < n and dist <= rng:
+        return pos
+    return -1
+
+
+@_njit
+def observe_kernel(
+    flat: np.ndarray,
+    plane: int,
+    stride: int,
+    c: float,
+    idx: np.ndarray,
+    t: int,
+    x: np.ndarray,
+    y: np.ndarray,
+    heading: np.ndarray,
+    speed: np.ndarray,
+    last_turn: np.ndarray,
+    moved: np.ndarray,
+    ray_offsets: np.ndarray,
+    rays_per_cell: int,
+    normals: np.ndarray,
+    uniforms: np.ndarray,
+    object_path: np.ndarray,
+    sonar: np.ndarray,
+    step: float,
+    no_obstacle: int,
+    n_object: int,
+    obs: np.ndarray,
+    offset: np.ndarray,
+) -> None:
+    """``robotsim.batch.BatchSim.observe``'s numpy code for rows ``idx`` at time ``t``,
+    but the object sensors (:func:`object_obs_kernel` after numpy's ``arctan2``).
+
+    Writes the observation rows of ``obs`` and the object's offsets (``dy``, ``dx``,
+    distance) into ``offset`` ``(3, len(idx))``. ``sonar`` is ``(range_of_sensor,
+    noise_sd, miss_prob, ghost_prob)`` as floats. Each sonar ray is the walk
+    (:func:`_walk_one`) along ``cos((h + offset) * DEG)``; a cell reads the least of its
+    rays, then noise and :func:`_quantise` as in the numpy code (SPEC §2).
+    """
+    ns = ray_offsets.shape[0] // rays_per_cell
+    rng = sonar[0]
+    sd = sonar[1]
+    miss = sonar[2]
+    ghost_p = sonar[3]
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        xi = x[i]
+        yi = y[i]
+        hi = heading[i]
+        k = 0
+        for s in range(ns):
+            d = 0.0
+            for j in range(rays_per_cell):
+                a = (hi + ray_offsets[k]) * _DEG
+                v = _walk_one(flat, plane, stride, c, i, xi, yi, np.cos(a), np.sin(a), rng)
+                d = v if j == 0 else _min(d, v)
+                k += 1
+            seen = np.isfinite(d)
+            real = seen and uniforms[i, t, s] >= miss
+            ghost = uniforms[i, t, ns + s] < ghost_p and not seen
+            noisy = d + sd * normals[i, t, s] if real else 0.0
+            if ghost:
+                noisy = uniforms[i, t, 2 * ns + s] * rng
+            obs[i, 1 + s] = _quantise(noisy, real or ghost, step, rng, no_obstacle)
+        _object_offset(xi, yi, object_path[i, t, 0], object_path[i, t, 1], r, offset)
+        obs[i, 0] = speed[i]
+        obs[i, 1 + ns + n_object] = last_turn[i]
+        obs[i, 2 + ns + n_object] = t
+        obs[i, 3 + ns + n_object] = moved[i]
+
+
+@_njit
+def object_obs_kernel(
+    idx: np.ndarray,
+    t: int,
+    heading: np.ndarray,
+    atan: np.ndarray,
+    offset: np.ndarray,
+    normals: np.ndarray,
+    uniforms: np.ndarray,
+    objsens: np.ndarray,
+    ns: int,
+    step: float,
+    no_obstacle: int,
+    obs: np.ndarray,
+) -> None:
+    """The object-sensor columns of ``obs`` for rows ``idx``: :func:`_object_which` with
+    ``atan = np.arctan2(offset[0], offset[1])``, misses, noise, :func:`_quantise`.
+
+    ``objsens`` is ``(n, width, 0.5 * n * width, range, noise_sd, miss_prob)``.
+    """
+    no = int(objsens[0])
+    w = objsens[1]
+    half = objsens[2]
+    rng = objsens[3]
+    sd = objsens[4]
+    miss = objsens[5]
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        dist = offset[2, r]
+        which = _object_which(atan[r], heading[i], dist, no, w, half, rng)
+        for q in range(no):
+            real = which == q and uniforms[i, t, 3 * ns + q] >= miss
+            noisy = dist + sd * normals[i, t, ns + q] if real else 0.0
+            obs[i, 1 + ns + q] = _quantise(noisy, real, step, rng, no_obstacle)
+
+
+@_njit
+def _snap(a: float, lim: float) -> int:
+    """``robotsim.robot.clip_actions`` on one value with limit ``lim``."""
+    q = _min(_max(a, -lim), lim) / lim
+    return int(np.sign(q) * np.floor(np.abs(q) + 0.5) * lim)
+
+
+@_njit
+def step_kernel(
+    flat: np.ndarray,
+    plane: int,
+    stride: int,
+    c: float,
+    idx: np.ndarray,
+    t: int,
+    actions: np.ndarray,
+    limits: np.ndarray,
+    max_speed: int,
+    x: np.ndarray,
+    y: np.ndarray,
+    heading: np.ndarray,
+    speed: np.ndarray,
+    last_turn: np.ndarray,
+    moved: np.ndarray,
+    distance: np.ndarray,
+    max_disp: np.ndarray,
+    bumps: np.ndarray,
+    robot_start: np.ndarray,
+    fail_on_collision: np.ndarray,
+    active: np.ndarray,
+    failure: np.ndarray,
+    survived: np.ndarray,
+    end_step: np.ndarray,
+    collision_point: np.ndarray,
+    object_path: np.ndarray,
+    collision_code: int,
+    clipped: np.ndarray,
+    offset: np.ndarray,
+) -> None:
+    """``robotsim.batch.BatchSim.step``'s numpy code for rows ``idx`` at step ``t``, but
+    the loss test (:func:`loss_kernel` after numpy's ``arctan2``).
+
+    ``actions`` are the float64 ``(B, 2)`` actions, ``limits`` ``(change_in_speed,
+    max_angle_change)``; the clipped actions go to ``clipped`` ``(len(idx), 2)``. Per
+    row: clip and apply the action, walk the swept segment (:func:`_walk_one`), then
+    stop (collision or bump) or move, and the distance bookkeeping; the object's offset
+    at ``t + 1`` goes to ``offset`` as in :func:`observe_kernel`.
+    """
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        a0 = _snap(actions[i, 0], limits[0])
+        a1 = _snap(actions[i, 1], limits[1])
+        clipped[r, 0] = a0
+        clipped[r, 1] = a1
+        sp = min(max(speed[i] + a0, 0), max_speed)
+        hd = numpy_mod(heading[i] + np.float64(a1), 360.0)
+        heading[i] = hd
+        last_turn[i] = a1
+        if sp > 0:
+            rad = hd * _DEG
+            dx = np.cos(rad)
+            dy = np.sin(rad)
+            fsp = np.float64(sp)
+            xi = x[i]
+            yi = y[i]
+            hit_t = _walk_one(flat, plane, stride, c, i, xi, yi, dx, dy, fsp)
+            if hit_t <= fsp:
+                collision_point[i, 0] = xi + hit_t * dx
+                collision_point[i, 1] = yi + hit_t * dy
+                if fail_on_collision[i]:
+                    active[i] = False
+                    failure[i] = collision_code
+                    survived[i] = t
+                    end_step[i] = t
+                else:
+                    bumps[i] += 1
+                sp = 0
+            else:
+                xi = xi + fsp * dx
+                yi = yi + fsp * dy
+                x[i] = xi
+                y[i] = yi
+                moved[i] += 1
+                distance[i] += fsp
+                ddx = xi - robot_start[i, 0]
+                ddy = yi - robot_start[i, 1]
+                max_disp[i] = _max(max_disp[i], np.sqrt(ddx * ddx + ddy * ddy))
+        speed[i] = sp
+        _object_offset(x[i], y[i], object_path[i, t + 1, 0], object_path[i, t + 1, 1], r, offset)
+
+
+@_njit
+def loss_kernel(
+    idx: np.ndarray,
+    t: int,
+    heading: np.ndarray,
+    atan: np.ndarray,
+    offset: np.ndarray,
+    objsens: np.ndarray,
+    fail_on_loss: np.ndarray,
+    active: np.ndarray,
+    failure: np.ndarray,
+    survived: np.ndarray,
+    end_step: np.ndarray,
+    lost_code: int,
+) -> None:
+    """The loss test of :func:`step_kernel`'s rows: an active row with ``fail_on_loss``
+    whose object no sensor sees (:func:`_object_which`) ends with ``lost_code`` at ``t``."""
+    no = int(objsens[0])
+    w = objsens[1]
+    half = objsens[2]
+    rng = objsens[3]
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        if (
+            active[i]
+            and fail_on_loss[i]
+            and _object_which(atan[r], heading[i], offset[2, r], no, w, half, rng) < 0
+        ):
+            active[i] = False
+            failure[i] = lost_code
+            survived[i] = t
+            end_step[i] = t

@@ -5,6 +5,12 @@ change within the limits → the robot moves along its heading unless the swept
 segment meets an obstacle or the area's edge → the object moves to its position at
 t + 1 → the task's failure tests. ``steps_survived`` counts the steps completed
 before the failing one.
+
+With the numba kernels on (:func:`robotsim.sensors.fused_kernels`: numba installed,
+``ROBOTSIM_JIT`` not ``0``, numba's cos/sin equal to numpy's), ``observe`` and ``step``
+each run their rows through two compiled loops (:mod:`robotsim._jit`) doing the numpy
+code's float operations in its order, so every result is the same; the numpy code
+stays the reference and the fallback. Recording stays in numpy.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
@@ -23,6 +30,7 @@ from robotsim.sensors import (
     apply_object_noise,
     apply_sonar_noise,
     cast_rays,
+    fused_kernels,
     object_view,
     quantise,
 )
@@ -134,6 +142,39 @@ class BatchSim:
         self.bumps = np.zeros(b, dtype=np.int64)
         self.obs = np.zeros((b, config.n_obs), dtype=np.int64)
         self._ray_offsets = np.array(config.ray_offsets)
+        #: float parameters of the fused kernels (robotsim._jit.observe_kernel, step_kernel)
+        self._sonar_par = np.array(
+            [
+                config.range_of_sensor,
+                config.sonar_noise_sd,
+                config.sonar_miss_prob,
+                config.sonar_ghost_prob,
+            ],
+            dtype=np.float64,
+        )
+        no, w = config.no_of_object_sensors, config.object_sensor_width
+        self._object_par = np.array(
+            [
+                no,
+                w,
+                0.5 * no * w,
+                config.object_sensor_range,
+                config.object_noise_sd,
+                config.object_miss_prob,
+            ],
+            dtype=np.float64,
+        )
+        self._limits = np.array([config.change_in_speed, config.max_angle_change], dtype=float)
+        # The kernels read the scenario arrays as float64 (as the numpy code computes).
+        self._fusable = all(
+            a.dtype == np.float64
+            for a in (
+                scenarios.robot_start,
+                scenarios.object_path,
+                scenarios.normals,
+                scenarios.uniforms,
+            )
+        )
         self.record = record
         self.collision_point = np.full((b, 2), np.nan)
         self.end_step = np.full(b, config.max_step, dtype=np.int64)
@@ -161,6 +202,12 @@ class BatchSim:
             return self.obs
         c = self.config
         t = min(self.t, c.max_step)
+        jit = fused_kernels() if self._fusable else None
+        if jit is not None and (rows is None or (idx.min() >= 0 and idx.max() < self.n)):
+            self._observe_fused(jit, idx, t)
+            if self.record:
+                self.rec_obs[idx, t] = self.obs[idx]
+            return self.obs
         ns, no = c.no_of_sensors, c.no_of_object_sensors
         x, y, h = self.x[idx], self.y[idx], self.heading[idx]
         nr = self._ray_offsets.size
@@ -205,7 +252,146 @@ class BatchSim:
             return
         idx = np.flatnonzero(self.active)
         t = self.t
-        a = clip_actions(np.asarray(actions)[idx], c)
+        acts = np.asarray(actions)
+        jit = fused_kernels() if self._fusable else None
+        if (
+            jit is not None
+            and acts.ndim == 2
+            and acts.shape[0] >= self.n
+            and acts.shape[1] == 2
+            and acts.dtype.kind in "biuf"
+        ):
+            self._step_fused(jit, idx, t, acts)
+        else:
+            self._step_numpy(idx, t, acts)
+        if self.record:
+            live = idx[self.active[idx]]
+            self.rec_robot[live, t + 1, 0] = self.x[live]
+            self.rec_robot[live, t + 1, 1] = self.y[live]
+            self.rec_heading[live, t + 1] = self.heading[live]
+            self.rec_speed[live, t + 1] = self.speed[live]
+        if self.t == c.max_step:
+            live = np.flatnonzero(self.active)
+            short = live[(self.max_disp[live] < c.min_distance) & self.needs_distance[live]]
+            if short.size:
+                self._end(short, Failure.TOO_CLOSE, c.max_step)
+                self.end_step[short] = c.max_step
+            live = np.flatnonzero(self.active)
+            self.survived[live] = c.max_step
+            self.active[live] = False
+
+    def _observe_fused(self, jit: ModuleType, idx: np.ndarray, t: int) -> None:
+        """:meth:`observe`'s numpy code for rows ``idx`` by :func:`robotsim._jit.observe_kernel`
+        and :func:`~robotsim._jit.object_obs_kernel`, with numpy's arctan2 between them."""
+        c = self.config
+        g = self.grid
+        sc = self.sc
+        step = float(c.step_of_range)
+        offset = np.empty((3, idx.size))
+        jit.observe_kernel(
+            g.flat,
+            g.plane,
+            g.stride,
+            g.cell,
+            idx,
+            t,
+            self.x,
+            self.y,
+            self.heading,
+            self.speed,
+            self.last_turn,
+            self.moved,
+            self._ray_offsets,
+            c.rays_per_cell,
+            sc.normals,
+            sc.uniforms,
+            sc.object_path,
+            self._sonar_par,
+            step,
+            c.no_obstacle,
+            c.no_of_object_sensors,
+            self.obs,
+            offset,
+        )
+        atan = np.arctan2(offset[0], offset[1])
+        jit.object_obs_kernel(
+            idx,
+            t,
+            self.heading,
+            atan,
+            offset,
+            sc.normals,
+            sc.uniforms,
+            self._object_par,
+            c.no_of_sensors,
+            step,
+            c.no_obstacle,
+            self.obs,
+        )
+
+    def _step_fused(self, jit: ModuleType, idx: np.ndarray, t: int, acts: np.ndarray) -> None:
+        """:meth:`_step_numpy` by :func:`robotsim._jit.step_kernel` and
+        :func:`~robotsim._jit.loss_kernel`, with numpy's arctan2 between them."""
+        c = self.config
+        g = self.grid
+        clipped = np.empty((idx.size, 2), dtype=np.int64)
+        offset = np.empty((3, idx.size))
+        jit.step_kernel(
+            g.flat,
+            g.plane,
+            g.stride,
+            g.cell,
+            idx,
+            t,
+            np.ascontiguousarray(acts, dtype=np.float64),
+            self._limits,
+            c.max_speed,
+            self.x,
+            self.y,
+            self.heading,
+            self.speed,
+            self.last_turn,
+            self.moved,
+            self.distance,
+            self.max_disp,
+            self.bumps,
+            self.sc.robot_start,
+            self.fail_on_collision,
+            self.active,
+            self.failure,
+            self.survived,
+            self.end_step,
+            self.collision_point,
+            self.sc.object_path,
+            int(Failure.COLLISION),
+            clipped,
+            offset,
+        )
+        if self.record:
+            self.rec_actions[idx, t] = clipped
+        self.t = t + 1
+        if self._any_loss:
+            atan = np.arctan2(offset[0], offset[1])
+            jit.loss_kernel(
+                idx,
+                t,
+                self.heading,
+                atan,
+                offset,
+                self._object_par,
+                self.fail_on_loss,
+                self.active,
+                self.failure,
+                self.survived,
+                self.end_step,
+                int(Failure.LOST),
+            )
+
+    def _step_numpy(self, idx: np.ndarray, t: int, actions: np.ndarray) -> None:
+        """One step of the active rows ``idx`` (the numpy reference; recording and the
+        end-of-episode tests at MAX_STEP are :meth:`step`'s)."""
+        c = self.config
+        a = clip_actions(actions[idx], c)
         sp, hd, turn = apply_action(self.speed[idx], self.heading[idx], a, c, clipped=True)
         self.heading[idx] = hd
         self.last_turn[idx] = turn
@@ -251,21 +437,6 @@ class BatchSim:
                 c,
             )
             self._end(live[which < 0], Failure.LOST, t)
-        if self.record:
-            live = idx[self.active[idx]]
-            self.rec_robot[live, t + 1, 0] = self.x[live]
-            self.rec_robot[live, t + 1, 1] = self.y[live]
-            self.rec_heading[live, t + 1] = self.heading[live]
-            self.rec_speed[live, t + 1] = self.speed[live]
-        if self.t == c.max_step:
-            live = np.flatnonzero(self.active)
-            short = live[(self.max_disp[live] < c.min_distance) & self.needs_distance[live]]
-            if short.size:
-                self._end(short, Failure.TOO_CLOSE, c.max_step)
-                self.end_step[short] = c.max_step
-            live = np.flatnonzero(self.active)
-            self.survived[live] = c.max_step
-            self.active[live] = False
 
     def _progress(self) -> np.ndarray:
         """Each episode's D9 progress under its own task (:func:`robotsim.tasks.progress`)."""

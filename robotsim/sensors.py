@@ -29,6 +29,7 @@ __all__ = [
     "apply_object_noise",
     "apply_sonar_noise",
     "cast_rays",
+    "fused_kernels",
     "object_view",
     "quantise",
 ]
@@ -96,6 +97,14 @@ def _jit_kernels() -> ModuleType | None:
     from robotsim import _jit
 
     return _jit if _jit.AVAILABLE else None
+
+
+def fused_kernels() -> ModuleType | None:
+    """:mod:`robotsim._jit` when :func:`_jit_kernels` and numba's cos, sin and arctan2 give
+    numpy's floats here (:func:`robotsim._jit.fused_enabled`): the fused observe/step
+    kernels (``robotsim.batch``) compute them inside their loops. Else None."""
+    jit = _jit_kernels()
+    return jit if jit is not None and jit.fused_enabled() else None
 
 
 def _jit_rays(

@@ -1,8 +1,10 @@
 """The numba kernels (robotsim._jit) against the numpy code they replace, bit for bit.
 
 cast_rays and object_paths dispatch to the kernels when numba imports and
-ROBOTSIM_JIT is not 0; every float downstream (the scenarios, the sensor readings,
-the episodes' payoffs and trajectories) must be the same either way.
+ROBOTSIM_JIT is not 0, and so do BatchSim.observe and BatchSim.step (the fused
+kernels, also needing numba's cos/sin to be numpy's); every float downstream (the
+scenarios, the sensor readings, the episodes' payoffs, trajectories and the whole
+simulator state) must be the same either way.
 """
 
 from __future__ import annotations
@@ -22,10 +24,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robotsim import _jit
-from robotsim.batch import run_episodes
+from robotsim.batch import BatchSim, run_episodes
 from robotsim.config import SimConfig
-from robotsim.controllers import ReactiveController
+from robotsim.controllers import RandomController, ReactiveController
 from robotsim.sensors import PaddedGrid, _merge_rays, _walk_rays, cast_rays
+from robotsim.streams import EpisodeStreams
 from robotsim.target import object_paths
 from robotsim.world import generate_scenarios
 
@@ -33,6 +36,10 @@ needs_numba = pytest.mark.skipif(not _jit.AVAILABLE, reason="numba is not instal
 needs_trig = pytest.mark.skipif(
     not _jit.trig_matches_numpy(),
     reason="numba's cos/sin differ from numpy's here: object_paths stays in numpy",
+)
+needs_fused = pytest.mark.skipif(
+    not (_jit.AVAILABLE and _jit.trig_matches_numpy()),
+    reason="the fused observe/step kernels are off here (no numba or cos/sin differ)",
 )
 
 _DEG = math.pi / 180.0
@@ -248,45 +255,203 @@ def test_kernel_mod_and_floor_divide_follow_numpy() -> None:
         assert same(fd, np.floor_divide(v, c)), c
 
 
+RESULT_FIELDS = ("payoff", "success", "steps_survived", "failure", "distance", "bumps")
+
+
+def assert_same_results(got: Any, want: Any) -> None:
+    """Every field of two EpisodeResults (and their trajectories) equal bit for bit."""
+    for name in (*RESULT_FIELDS, "max_displacement"):
+        assert same(getattr(got, name), getattr(want, name)), name
+    assert (got.trajectories is None) == (want.trajectories is None)
+    if want.trajectories is not None:
+        names = [f.name for f in dataclasses.fields(want.trajectories)]
+        assert {"robot", "heading", "obs", "object", "collision_point"} <= set(names)
+        for name in names:
+            assert same(getattr(got.trajectories, name), getattr(want.trajectories, name)), name
+
+
+NOISY = SimConfig(
+    sonar_miss_prob=0.2, sonar_ghost_prob=0.3, object_miss_prob=0.2, obstacle_density=0.2
+)
+
+
 @needs_numba
 @pytest.mark.parametrize("task", ["avoid", "track", "combined"])
-def test_run_episodes_jit_equals_numpy(task: str) -> None:
-    """200 episodes, recorded: payoffs, steps and every trajectory array the same."""
-    cfg = SimConfig()
-    seeds = list(range(500, 700))
+@pytest.mark.parametrize(
+    "cfg",
+    [SimConfig(), SimConfig().noiseless(), NOISY],
+    ids=["default", "noiseless", "noisy"],
+)
+def test_run_episodes_jit_equals_numpy(task: str, cfg: SimConfig) -> None:
+    """120 episodes, recorded: payoffs, steps and every trajectory array the same."""
+    seeds = list(range(500, 620))
 
     def run() -> Any:
         return run_episodes(task, ReactiveController(cfg), seeds, cfg, record=True)
 
-    got, want = run(), numpy_only(run)
-    for name in ("payoff", "success", "steps_survived", "failure", "distance", "bumps"):
+    assert_same_results(run(), numpy_only(run))
+
+
+@needs_numba
+@pytest.mark.parametrize("record", [True, False])
+def test_mixed_task_batches_jit_equals_numpy(record: bool) -> None:
+    """One task per episode in a batch, the reactive and the random controller."""
+    cfg = SimConfig(obstacle_density=0.15)
+    seeds = list(range(40, 190))
+    tasks = ["avoid", "track", "combined"] * 50
+    for ctl in (ReactiveController(cfg), RandomController(cfg)):
+
+        def run(ctl: Any = ctl) -> Any:
+            return run_episodes(tasks, ctl, seeds, cfg, record=record)
+
+        assert_same_results(run(), numpy_only(run))
+
+
+STATE = (
+    "x", "y", "heading", "speed", "last_turn", "moved", "t", "active", "failure", "survived",
+    "distance", "max_disp", "bumps", "obs", "collision_point", "end_step",
+)  # fmt: skip
+RECORDS = ("rec_robot", "rec_heading", "rec_speed", "rec_obs", "rec_actions")
+
+
+def assert_same_state(got: BatchSim, want: BatchSim) -> None:
+    for name in STATE + (RECORDS if want.record else ()):
         assert same(getattr(got, name), getattr(want, name)), name
-    assert got.trajectories is not None and want.trajectories is not None
-    names = [f.name for f in dataclasses.fields(want.trajectories)]
-    assert {"robot", "heading", "obs", "object", "collision_point"} <= set(names)
-    for name in names:
-        assert same(getattr(got.trajectories, name), getattr(want.trajectories, name)), name
+
+
+def odd_actions(rng: np.random.Generator, b: int) -> np.ndarray:
+    """Actions off the grid, beyond the limits, on rounding ties (±2.5, ±5, ±7.5 ...),
+    signed zeros, as floats or ints."""
+    kind = rng.integers(0, 4)
+    if kind == 0:
+        return rng.integers(-12, 13, (b, 2)) * 2.5
+    if kind == 1:
+        return rng.uniform(-40.0, 40.0, (b, 2)) * rng.choice([1.0, 1e-3, 1e6], (b, 2))
+    if kind == 2:
+        return rng.integers(-25, 26, (b, 2))
+    return rng.choice([0.0, -0.0, 5.0, -10.0, 2.5, -7.5, 1e300, -1e300], (b, 2))
+
+
+@needs_fused
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    b=st.integers(1, 30),
+    density=st.sampled_from([0.0, 0.1, 0.3, 0.6]),
+    cell=st.sampled_from([20, 10, 40]),
+    rays=st.integers(1, 3),
+    sensors=st.sampled_from([(7, 3, 30.0), (5, 2, 45.0), (1, 1, 60.0), (9, 4, 90.0)]),
+    noisy=st.booleans(),
+    record=st.booleans(),
+)
+def test_batchsim_steps_jit_equals_numpy(
+    seed: int,
+    b: int,
+    density: float,
+    cell: int,
+    rays: int,
+    sensors: tuple[int, int, float],
+    noisy: bool,
+    record: bool,
+) -> None:
+    """Two BatchSims stepped side by side with the same odd actions (one of them with
+    ROBOTSIM_JIT=0): the whole state after every observe and step is the same."""
+    ns, no, width = sensors
+    cfg = SimConfig(
+        obstacle_density=density,
+        cell_size=cell,
+        rays_per_cell=rays,
+        no_of_sensors=ns,
+        no_of_object_sensors=no,
+        object_sensor_width=width,
+        initial_speed=10,
+        max_step=30,
+    )
+    if noisy:
+        cfg = cfg.replace(sonar_ghost_prob=0.3, sonar_miss_prob=0.2, object_miss_prob=0.2)
+    else:
+        cfg = cfg.noiseless()
+    rng = np.random.default_rng(seed)
+    tasks = [str(rng.choice(["avoid", "track", "combined"])) for _ in range(b)]
+    sc = numpy_only(generate_scenarios, [seed + i for i in range(b)], cfg)
+    got = BatchSim(tasks, sc, cfg, record=record)
+    want = BatchSim(tasks, sc, cfg, record=record)
+    while not want.done:
+        assert same(got.observe(), numpy_only(want.observe))
+        assert_same_state(got, want)
+        acts = odd_actions(rng, b)
+        got.step(acts)
+        numpy_only(want.step, acts)
+        assert_same_state(got, want)
+    assert got.done
+    assert_same_results(got.results(), want.results())
+
+
+@needs_fused
+def test_observe_given_rows_jit_equals_numpy() -> None:
+    """observe(rows) with inactive, repeated and negative rows (the last: numpy's indexing)."""
+    cfg = SimConfig(obstacle_density=0.3)
+    sc = numpy_only(generate_scenarios, list(range(12)), cfg)
+    got, want = BatchSim("combined", sc, cfg), BatchSim("combined", sc, cfg)
+    ctl = RandomController(cfg)
+    ctl.reset(EpisodeStreams.from_seeds(list(range(12))))
+    for _ in range(40):
+        acts = np.asarray(ctl.act(numpy_only(want.observe), want.active.copy()))
+        got.observe()
+        got.step(acts)
+        numpy_only(want.step, acts)
+    assert not want.active.all()
+    for rows in (np.arange(12), np.array([3, 3, 0, 11]), np.array([-1, 2, -12]), np.array([5])):
+        assert same(got.observe(rows), numpy_only(want.observe, rows))
+        assert_same_state(got, want)
+
+
+@needs_numba
+@pytest.mark.parametrize("jit", ["1", "0"])
+def test_bad_actions_raise_the_same(jit: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ROBOTSIM_JIT", jit)
+    cfg = SimConfig()
+    sc = generate_scenarios([1, 2, 3], cfg)
+    sim = BatchSim("avoid", sc, cfg)
+    sim.observe()
+    with pytest.raises(ValueError, match="shape"):
+        sim.step(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="shape"):
+        sim.step(np.zeros(6))
+    with pytest.raises(IndexError):
+        sim.step(np.zeros((2, 2)))
+    assert sim.t == 0
 
 
 @needs_numba
 def test_dispatch_follows_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = {"rays": 0, "paths": 0}
-    walk, paths = _jit.walk_rays_kernel, _jit.object_paths_kernel
+    names = ("walk_rays_kernel", "object_paths_kernel", "observe_kernel", "step_kernel")
+    calls = dict.fromkeys(names, 0)
 
-    def count_rays(*a: Any) -> None:
-        calls["rays"] += 1
-        walk(*a)
+    def counting(name: str) -> Callable[..., None]:
+        kernel = getattr(_jit, name)
 
-    def count_paths(*a: Any) -> None:
-        calls["paths"] += 1
-        paths(*a)
+        def count(*a: Any) -> None:
+            calls[name] += 1
+            kernel(*a)
 
-    monkeypatch.setattr(_jit, "walk_rays_kernel", count_rays)
-    monkeypatch.setattr(_jit, "object_paths_kernel", count_paths)
+        return count
+
+    for name in names:
+        monkeypatch.setattr(_jit, name, counting(name))
     cfg = SimConfig()
     run_episodes("avoid", ReactiveController(cfg), [1, 2], cfg)
-    assert calls["rays"] > 0
-    assert calls["paths"] == (1 if _jit.trig_matches_numpy() else 0)
+    fused = _jit.fused_enabled()
+    assert calls["object_paths_kernel"] == (1 if _jit.trig_matches_numpy() else 0)
+    # Fused: one observe and one step kernel call a step, no separate ray walks.
+    assert calls["observe_kernel"] == calls["step_kernel"] == (100 if fused else 0)
+    assert (calls["walk_rays_kernel"] > 0) != fused
+    # Without the fused kernels (cos/sin not numpy's), the ray walk kernel alone.
+    monkeypatch.setattr(_jit, "fused_enabled", lambda: False)
+    before = dict(calls)
+    run_episodes("avoid", ReactiveController(cfg), [1, 2], cfg)
+    assert calls["walk_rays_kernel"] > before["walk_rays_kernel"]
+    assert calls["observe_kernel"] == before["observe_kernel"]
     monkeypatch.setenv("ROBOTSIM_JIT", "0")
     before = dict(calls)
     run_episodes("avoid", ReactiveController(cfg), [1, 2], cfg)
@@ -295,6 +460,44 @@ def test_dispatch_follows_the_environment(monkeypatch: pytest.MonkeyPatch) -> No
     monkeypatch.setattr(_jit, "AVAILABLE", False)
     run_episodes("avoid", ReactiveController(cfg), [1, 2], cfg)
     assert calls == before
+
+
+@needs_fused
+def test_fused_kernels_have_no_fma(tmp_path: Path) -> None:
+    """Compiled afresh (no cache), the fused kernels' machine code has no FMA instruction
+    (numba without fastmath: LLVM may not contract ``a * b + c``)."""
+    code = (
+        "import re, numpy as np\n"
+        "from robotsim import SimConfig, ReactiveController, run_episodes, _jit\n"
+        "cfg = SimConfig()\n"
+        "run_episodes('combined', ReactiveController(cfg), [1, 2, 3], cfg)\n"
+        "for name in ('observe_kernel', 'object_obs_kernel', 'step_kernel', 'loss_kernel'):\n"
+        "    k = getattr(_jit, name)\n"
+        "    assert k.signatures, name\n"
+        "    for sig in k.signatures:\n"
+        "        asm = k.inspect_asm(sig)\n"
+        "        assert re.search(r'v?(mul|div|sqrt)sd', asm), name\n"
+        "        assert not re.search(r'vf(n)?m(add|sub)', asm), name\n"
+        # The check can fail: with fastmath, a * b + c becomes one FMA on this CPU.
+        "import numba\n"
+        "ctl = numba.njit(fastmath=True)(lambda a, b, c: a * b + c)\n"
+        "ctl(1.0, 2.0, 3.0)\n"
+        "fma = re.search(r'vf(n)?m(add|sub)', ctl.inspect_asm(ctl.signatures[0]))\n"
+        "print('ok' if fma else 'no fma on this CPU')\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "ROBOTSIM_JIT"}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path)  # compiled afresh, so inspect_asm works
+    out = subprocess.run(
+        [sys.executable, "-W", "ignore", "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+        cwd=Path(__file__).resolve().parents[2],
+    )
+    assert out.returncode == 0, out.stderr
+    if out.stdout.strip() != "ok":
+        pytest.skip(out.stdout.strip())
 
 
 def test_without_numba_the_numpy_code_runs() -> None:
