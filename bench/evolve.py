@@ -428,8 +428,9 @@ def _print_table(res: dict[str, Any]) -> None:
                 f"{e['evaluate_s']:>8.3f}{e['evaluate_over_ref']:>7.2f}"
                 f"{e['ms_per_problem']:>11.2f}{e['robot_steps']:>13}{e['us_per_robot_step']:>9.1f}"
             )
+    which = "the full run" if res.get("full") is not None else "the short runs"
     print(
-        f"\npeak RSS: {res['peak_rss_mb']:.0f} MB (the full run; short runs, process trees "
+        f"\npeak RSS: {res['peak_rss_mb']:.0f} MB ({which}; short runs, process trees "
         f"with --workers 2 included: {res['peak_rss_mb_short_runs']:.0f} MB)"
     )
 
