@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["AVAILABLE", "kernels_enabled", "match_first_dense"]
+__all__ = ["AVAILABLE", "infer_step", "kernels_enabled", "match_first_dense"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -52,6 +52,119 @@ def _njit(fn: F) -> F:
 def kernels_enabled() -> bool:
     """True when numba imported and ``RULELANG_JIT`` is not ``0``."""
     return AVAILABLE and os.environ.get("RULELANG_JIT", "") != "0"
+
+
+@_njit
+def _first_match(
+    x: np.ndarray,
+    b: int,
+    cols: np.ndarray,
+    vmin: np.ndarray,
+    vmax_off: np.ndarray,
+    lut_off: np.ndarray,
+    lut: np.ndarray,
+    rows: np.ndarray,
+    order: np.ndarray,
+    g: np.ndarray,
+) -> int:
+    """The first rule (priority order) matching state ``x[b]``, or -1 (``g``: scratch)."""
+    n_c = cols.shape[0]
+    n_w = rows.shape[1]
+    zero = np.uint64(0)
+    one = np.uint64(1)
+    for j in range(n_c):
+        off = x[b, cols[j]] - vmin[j]
+        if off > vmax_off[j]:
+            off = vmax_off[j]
+        if off < -1:
+            off = -1
+        g[j] = lut[off + lut_off[j]]
+    for w in range(n_w):
+        m = rows[g[0], w]
+        for j in range(1, n_c):
+            if m == zero:
+                break
+            m &= rows[g[j], w]
+        if m != zero:
+            low = m & (~m + one)
+            p = 0
+            while low > one:
+                low >>= one
+                p += 1
+            pos = w * 64 + p
+            if pos < order.shape[0]:
+                return order[pos]
+            return -1
+    return -1
+
+
+@_njit
+def infer_step(
+    x: np.ndarray,
+    act: np.ndarray,
+    pending: np.ndarray,
+    pos: np.ndarray,
+    flat: np.ndarray,
+    offset: np.ndarray,
+    lengths: np.ndarray,
+    cur_entry: np.ndarray,
+    cols: np.ndarray,
+    vmin: np.ndarray,
+    vmax_off: np.ndarray,
+    lut_off: np.ndarray,
+    lut: np.ndarray,
+    rows: np.ndarray,
+    order: np.ndarray,
+    firings: np.ndarray,
+    total: np.ndarray,
+    default: np.ndarray,
+    out: np.ndarray,
+    unmatched: np.ndarray,
+) -> tuple[int, int]:
+    """One :meth:`rulelang.inference.BatchInference.step` for the episodes a shared-set
+    rule decides (strength strategy): continue pending sequences, match, fire.
+
+    Episodes in ascending order, as the numpy code. The active episodes nothing
+    matched are listed in ``unmatched`` (their count is returned first) for the
+    caller's covering / frozen-state handling; the second value is the change in the
+    number of episodes in the middle of a sequence.
+    """
+    n_b = x.shape[0]
+    n_a = default.shape[0]
+    g = np.empty(cols.shape[0], dtype=np.int64)
+    n_un = 0
+    d_pend = 0
+    for b in range(n_b):
+        for a in range(n_a):
+            out[b, a] = default[a]
+        if not act[b]:
+            continue
+        e = pending[b]
+        if e >= 0:
+            row = offset[e] + pos[b]
+            for a in range(n_a):
+                out[b, a] = flat[row, a]
+            pos[b] += 1
+            if pos[b] >= lengths[e]:
+                pending[b] = -1
+                d_pend -= 1
+            continue
+        win = _first_match(x, b, cols, vmin, vmax_off, lut_off, lut, rows, order, g)
+        if win < 0:
+            unmatched[n_un] = b
+            n_un += 1
+            continue
+        e = cur_entry[win]
+        firings[b, e] += 1
+        total[b] += 1
+        row = offset[e]
+        for a in range(n_a):
+            out[b, a] = flat[row, a]
+        if lengths[e] > 1:
+            pending[b] = e
+            pos[b] = 1
+            d_pend += 1
+    return n_un, d_pend
 
 
 @_njit

@@ -14,7 +14,7 @@ import numpy as np
 
 from rulelang.ast import Rule
 from rulelang.engine import Decision, Engine, FrozenPolicy
-from rulelang.matcher import Strategy
+from rulelang.matcher import JitTables, Strategy
 from rulelang.trace import Trace, TraceStep
 
 __all__ = ["BatchInference", "EpisodeRngs", "InferenceStats"]
@@ -228,6 +228,10 @@ class BatchInference:
         if x.shape != (b, len(self._names)):
             raise ValueError(f"states must have shape ({b}, {len(self._names)}), got {x.shape}")
         act = np.ones(b, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        if self._trace is None and self._simple:
+            tables = self._engine.matcher.jit_tables()
+            if tables is not None:
+                return self._step_jit(x, act, tables)
         out = np.empty((b, self._default.size), dtype=np.int64)
         out[:] = self._default
         seq_info: tuple[int, int] | None = None
@@ -319,6 +323,63 @@ class BatchInference:
 
         if self._trace is not None and act[0]:
             self._record(x[0], out[0], decision, ent_trace if decision else seq_entry, seq_info)
+        self._t += 1
+        return out
+
+    def _step_jit(self, x: np.ndarray, act: np.ndarray, tables: JitTables) -> np.ndarray:
+        """:meth:`step` with the numba kernel (``rulelang._jit.infer_step``) deciding the
+        episodes a shared rule matches; the rest exactly as the numpy code."""
+        from rulelang import _jit
+
+        b = self.n_episodes
+        out = np.empty((b, self._default.size), dtype=np.int64)
+        unmatched = np.empty(b, dtype=np.int64)
+        n_un, d_pend = _jit.infer_step(
+            np.ascontiguousarray(x),
+            np.ascontiguousarray(act),
+            self._pending,
+            self._pos,
+            self._flat,
+            self._offset,
+            self._len,
+            self._cur_entry,
+            *tables,
+            self._firings,
+            self._total,
+            self._default,
+            out,
+            unmatched,
+        )
+        self._n_pending += d_pend
+        if n_un:
+            eps_un = unmatched[:n_un].copy()
+            covers: list[tuple[int, Rule, int]] = []
+            ent = np.full(n_un, -1, dtype=np.int64)
+            eng = self._engine
+            for k, ep in enumerate(eps_un.tolist()):
+                state = self._state(x[ep])
+                own_e = self._own_cover(ep, state)
+                if own_e < 0:
+                    d = eng.frozen_decision(state, self._rng_of(ep))
+                    own_e = self._entry_of(d, covers, ep)
+                ent[k] = own_e
+            if len(self._len) != len(self._entries):
+                self._rebuild_tables()
+            if len(self._entries) > self._firings.shape[1]:
+                grow = max(len(self._entries), 2 * self._firings.shape[1])
+                self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
+            if covers:
+                self._add_covers(covers)
+            fired = ent >= 0
+            eps = eps_un[fired]
+            e = ent[fired]
+            self._firings[eps, e] += 1
+            self._total[eps] += 1
+            out[eps] = self._flat[self._offset[e]]
+            long = self._len[e] > 1
+            self._pending[eps[long]] = e[long]
+            self._pos[eps[long]] = 1
+            self._n_pending += int(long.sum())
         self._t += 1
         return out
 

@@ -172,6 +172,12 @@ def _use_jit() -> bool:
 
 _JIT_AVAILABLE: bool | None = None
 
+#: the dense tables of a matcher for the numba kernels: constrained columns, value
+#: offsets (minimum, clip, table start), value -> row table, bit rows, priority order
+JitTables = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]
+
 
 def lowest_set_bit(words: np.ndarray) -> np.ndarray:
     """Index of the lowest set bit of each row of ``words`` (B, W) uint64; -1 for empty rows.
@@ -346,6 +352,21 @@ class CompiledMatcher:
         for j in range(1, g.shape[1]):
             np.bitwise_and(m, self._rows[g[:, j]], out=m)
         return m
+
+    def jit_tables(self) -> JitTables | None:
+        """The dense tables the numba kernels take (``rulelang._jit``), or None when
+        they do not apply (no kernels, no rules, no constrained sensor, sparse tables)."""
+        if not (self.n_rules and self._cols and self._dense and _use_jit()):
+            return None
+        return (
+            self._cols_arr,
+            self._vmin,
+            np.asarray(self._vmax_off, dtype=np.int64),
+            np.asarray(self._lut_off, dtype=np.int64),
+            self._lut,
+            self._rows,
+            self.order,
+        )
 
     def match_batch(self, states: np.ndarray) -> np.ndarray:
         """Winner (lowest priority position that matches) per state: (B,) original index or -1.

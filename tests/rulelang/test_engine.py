@@ -413,3 +413,37 @@ def test_decide_and_batch_inference_agree_decision_for_decision(case: Any, seed:
             got_r0[rl] += n
     assert +got == +fired and +got_r0 == +r0_fired
     event(f"covers={min(len(covers), 3)} r0={min(sum(r0_fired.values()), 1)}")
+
+
+@settings(max_examples=60, deadline=None)
+@given(case=engines(), seed=st.integers(0, 2**32 - 1))
+def test_numba_step_equals_the_numpy_step(case: Any, seed: int) -> None:
+    """With numba, BatchInference's common path runs in a kernel (rulelang._jit.infer_step):
+    actions, firings, totals, covers and R0 entries equal the numpy code's, step by step."""
+    import os
+
+    from rulelang import _jit
+
+    if not _jit.AVAILABLE:
+        pytest.skip("numba not installed (the `fast` extra)")
+    schema, rules, r0, cfg = case
+    b = 5
+    runs = []
+    old = os.environ.get("RULELANG_JIT")
+    try:
+        for flag in ("0", "1"):
+            os.environ["RULELANG_JIT"] = flag
+            g = rng(seed)
+            run = BatchInference(Engine(rules, schema, r0=r0, config=cfg), b, rng(seed + 1))
+            outs = []
+            for _ in range(12):
+                active = g.random(b) < 0.8
+                outs.append(run.step(_random_states(schema, g, b), active).tolist())
+            s = run.stats
+            runs.append((outs, s.firings.tolist(), s.total.tolist(), s.origin, s.rules, s.episode))
+    finally:
+        if old is None:
+            os.environ.pop("RULELANG_JIT", None)
+        else:
+            os.environ["RULELANG_JIT"] = old
+    assert runs[0] == runs[1]
