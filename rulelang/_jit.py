@@ -187,36 +187,6 @@ def match_first_dense(
             lut_off: per constrained column, the table offsets (as in ``_row_index``);
         lut: value -> global row; rows: (R, W) uint64 bit rows; order: priority -> rule.
     """
-    n_b = x.shape[0]
-    n_c = cols.shape[0]
-    n_w = rows.shape[1]
-    n_rules = order.shape[0]
-    g = np.empty(n_c, dtype=np.int64)
-    zero = np.uint64(0)
-    one = np.uint64(1)
-    for b in range(n_b):
-        for j in range(n_c):
-            off = x[b, cols[j]] - vmin[j]
-            if off > vmax_off[j]:
-                off = vmax_off[j]
-            if off < -1:
-                off = -1
-            g[j] = lut[off + lut_off[j]]
-        found = -1
-        for w in range(n_w):
-            m = rows[g[0], w]
-            for j in range(1, n_c):
-                if m == zero:
-                    break
-                m &= rows[g[j], w]
-            if m != zero:
-                low = m & (~m + one)
-                p = 0
-                while low > one:
-                    low >>= one
-                    p += 1
-                pos = w * 64 + p
-                if pos < n_rules:
-                    found = order[pos]
-                break
-        out[b] = found
+    g = np.empty(cols.shape[0], dtype=np.int64)
+    for b in range(x.shape[0]):
+        out[b] = _first_match(x, b, cols, vmin, vmax_off, lut_off, lut, rows, order, g)

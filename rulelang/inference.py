@@ -276,16 +276,8 @@ class BatchInference:
                 hit = win >= 0
                 ent[hit] = self._cur_entry[win[hit]]
                 if self._simple:
-                    # Nothing of the shared set matched: the episode's own covers, else
-                    # the frozen-state answer (R0 subtask or a new covering rule).
-                    for k in np.flatnonzero(~hit).tolist():
-                        ep = int(dec[k])
-                        state = self._state(sub[k])
-                        own_e = self._own_cover(ep, state)
-                        if own_e < 0:
-                            d = eng.frozen_decision(state, self._rng_of(ep))
-                            own_e = self._entry_of(d, covers, ep)
-                        ent[k] = own_e
+                    miss = np.flatnonzero(~hit)
+                    ent[miss] = self._unmatched_entries(dec[miss].tolist(), sub[miss], covers)
                 else:
                     # Episodes with covering rules of their own, and the frozen ones.
                     own = (
@@ -300,24 +292,7 @@ class BatchInference:
                             self._state(sub[k]), self._rng_of(ep), u=_at(u, k)
                         )
                         ent[k] = self._entry_of(d, covers, ep)
-            if len(self._len) != len(self._entries):
-                self._rebuild_tables()
-            if len(self._entries) > self._firings.shape[1]:
-                grow = max(len(self._entries), 2 * self._firings.shape[1])
-                self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
-            if covers:
-                self._add_covers(covers)
-            fired = ent >= 0
-            eps = dec[fired]
-            e = ent[fired]
-            self._firings[eps, e] += 1
-            self._total[eps] += 1
-            out[eps] = self._flat[self._offset[e]]
-            if self._flat.shape[0] > len(self._entries):  # some entry is a sequence
-                long = self._len[e] > 1
-                self._pending[eps[long]] = e[long]
-                self._pos[eps[long]] = 1
-                self._n_pending += int(long.sum())
+            fired, e = self._fire(dec, ent, covers, out)
             if self._trace is not None and fired.any() and self._len[e[0]] > 1:
                 seq_info = (1, int(self._len[e[0]]))
 
@@ -354,34 +329,54 @@ class BatchInference:
         if n_un:
             eps_un = unmatched[:n_un].copy()
             covers: list[tuple[int, Rule, int]] = []
-            ent = np.full(n_un, -1, dtype=np.int64)
-            eng = self._engine
-            for k, ep in enumerate(eps_un.tolist()):
-                state = self._state(x[ep])
-                own_e = self._own_cover(ep, state)
-                if own_e < 0:
-                    d = eng.frozen_decision(state, self._rng_of(ep))
-                    own_e = self._entry_of(d, covers, ep)
-                ent[k] = own_e
-            if len(self._len) != len(self._entries):
-                self._rebuild_tables()
-            if len(self._entries) > self._firings.shape[1]:
-                grow = max(len(self._entries), 2 * self._firings.shape[1])
-                self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
-            if covers:
-                self._add_covers(covers)
-            fired = ent >= 0
-            eps = eps_un[fired]
-            e = ent[fired]
-            self._firings[eps, e] += 1
-            self._total[eps] += 1
-            out[eps] = self._flat[self._offset[e]]
+            ent = self._unmatched_entries(eps_un.tolist(), x[eps_un], covers)
+            self._fire(eps_un, ent, covers, out)
+        self._t += 1
+        return out
+
+    def _unmatched_entries(
+        self, eps: list[int], rows: np.ndarray, covers: list[tuple[int, Rule, int]]
+    ) -> np.ndarray:
+        """Entries for episodes no shared rule matched (strength strategy), ascending: the
+        episode's own covering rule, else the frozen-state answer (R0 or a new cover)."""
+        ent = np.full(len(eps), -1, dtype=np.int64)
+        for k, ep in enumerate(eps):
+            state = self._state(rows[k])
+            own_e = self._own_cover(ep, state)
+            if own_e < 0:
+                d = self._engine.frozen_decision(state, self._rng_of(ep))
+                own_e = self._entry_of(d, covers, ep)
+            ent[k] = own_e
+        return ent
+
+    def _fire(
+        self,
+        eps_all: np.ndarray,
+        ent: np.ndarray,
+        covers: list[tuple[int, Rule, int]],
+        out: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Book the step's new entries and covers, then fire ``ent[k]`` in ``eps_all[k]``
+        (-1: nothing): firings, totals, actions, sequences. Returns (fired, entries)."""
+        if len(self._len) != len(self._entries):
+            self._rebuild_tables()
+        if len(self._entries) > self._firings.shape[1]:
+            grow = max(len(self._entries), 2 * self._firings.shape[1])
+            self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
+        if covers:
+            self._add_covers(covers)
+        fired = ent >= 0
+        eps = eps_all[fired]
+        e = ent[fired]
+        self._firings[eps, e] += 1
+        self._total[eps] += 1
+        out[eps] = self._flat[self._offset[e]]
+        if self._flat.shape[0] > len(self._entries):  # some entry is a sequence
             long = self._len[e] > 1
             self._pending[eps[long]] = e[long]
             self._pos[eps[long]] = 1
             self._n_pending += int(long.sum())
-        self._t += 1
-        return out
+        return fired, e
 
     def _state(self, row: np.ndarray) -> dict[str, int]:
         return dict(zip(self._names, row.tolist(), strict=True))
