@@ -5,9 +5,10 @@ Usage: ``.venv/bin/python bench/sim_kernels.py [--repeat 7] [--json]`` (about 10
 * ``cast_rays`` (``robotsim.sensors``: the fixed-call merge for small work, else the
   compacting walk) for the sonar (B episodes × 14 rays, length 200) and for the move
   check (one ray per episode, lengths 0..40), from robot states sampled on recorded
-  reactive-controller trajectories, for B = 30, 60, 180, 1000; against
-  REFERENCE_cast_rays, the walk alone as it was (a copy). The forced merge and forced
-  walk are timed too: they show where cast_rays switches from one to the other.
+  reactive-controller trajectories, for B = 30, 60, 180, 1000; against the reference,
+  the compacting walk alone (``robotsim.sensors._walk_rays``, the code cast_rays always
+  used before). The forced merge is timed too: with the walk it shows where cast_rays
+  switches from one to the other.
 * ``object_paths`` (``robotsim.target``) for B = 60, 180 at densities 0.1 and 0.3, against
   REFERENCE_object_paths, the implementation it replaced (a copy, kept here only as
   the reference).
@@ -54,93 +55,6 @@ _TINY = 1e-300
 # ---------------------------------------------------------------------------------------
 # REFERENCE implementations (not used by the simulator; kept to measure against).
 # ---------------------------------------------------------------------------------------
-
-
-def REFERENCE_cast_rays(
-    grid: PaddedGrid,
-    episode: np.ndarray,
-    x: np.ndarray,
-    y: np.ndarray,
-    angle_deg: np.ndarray,
-    max_len: np.ndarray | float,
-) -> np.ndarray:
-    """REFERENCE: robotsim.sensors.cast_rays before the change (the walk only; a copy)."""
-    n = x.shape[0]
-    a = angle_deg * _DEG
-    dx = np.cos(a)
-    dy = np.sin(a)
-    c = grid.cell
-    length = np.broadcast_to(np.asarray(max_len, dtype=float), (n,))
-    ix = np.floor(x / c).astype(np.int64)
-    iy = np.floor(y / c).astype(np.int64)
-    stride = grid.stride
-    cell = episode.astype(np.int64) * grid.plane + (1 + stride) + iy * stride + ix
-    hit = np.full(n, np.inf)
-    start_occ = grid.flat.take(cell, mode="clip")
-    # The walk works on compacted copies of the rays still going. A ray parallel to an
-    # axis gets a tiny positive component instead, so its crossing time there is inf.
-    if start_occ.any():
-        hit[start_occ] = 0.0
-        live = ~start_occ
-        orig = np.flatnonzero(live)
-        x, y, ix, iy, dx, dy, length, cell = (v[live] for v in (x, y, ix, iy, dx, dy, length, cell))
-    else:
-        orig = np.arange(n)
-    dx = np.where(dx == 0.0, _TINY, dx)
-    dy = np.where(dy == 0.0, _TINY, dy)
-    px = dx > 0
-    py = dy > 0
-    # Coordinates of the next cell boundary on each axis, and the steps between them.
-    # Per-ray values live in two packed arrays so compaction is two gathers.
-    f = np.stack(
-        [
-            x,
-            y,
-            (ix + px) * c,
-            (iy + py) * c,
-            dx,
-            dy,
-            length,
-            np.where(px, c, -c),
-            np.where(py, c, -c),
-        ]
-    )
-    scx = np.where(px, 1, -1)
-    scy = np.where(py, stride, -stride)
-    k = np.stack([orig, cell, scy, scx - scy])
-    n_alive = orig.size
-    flat = grid.flat
-    # The loop is numpy-call-bound at the usual batch sizes, so it makes few, cheap
-    # calls; ``b += s * mask`` adds s or 0, exactly as a masked add would.
-    with np.errstate(over="ignore"):
-        while n_alive:
-            x, y, bx, by, dx, dy, length, sbx, sby = f
-            orig, cell, scy, dsc = k
-            alive = np.ones(n_alive, dtype=bool)
-            found = np.full(n_alive, np.inf)
-            while True:
-                tmx = (bx - x) / dx
-                tmy = (by - y) / dy
-                ux = tmx <= tmy  # ties step along x first
-                t = np.minimum(tmx, tmy)
-                bx += sbx * ux
-                by += sby * ~ux
-                cell += scy
-                cell += dsc * ux
-                # alive: still walking and within length; got: of those, now in an obstacle.
-                alive &= t <= length
-                got = flat.take(cell, mode="clip")
-                got &= alive
-                np.putmask(found, got, t)
-                alive ^= got
-                n_alive = int(np.count_nonzero(alive))
-                if n_alive < 0.25 * alive.size:
-                    # Compact: keep working only on the rays still going.
-                    hit[orig] = found
-                    f = f[:, alive]
-                    k = k[:, alive]
-                    break
-    return hit
 
 
 def REFERENCE_object_paths(
@@ -300,23 +214,21 @@ def bench_rays(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str, 
             def cur(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
                 return cast_rays(grid, *args)
 
-            def ref(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
-                return REFERENCE_cast_rays(grid, *args)
-
             def merge(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
                 ep, x, y, ang, length = args
                 k = math.ceil(float(np.max(length)) / grid.cell) + 1
                 return _merge_rays(grid, ep, x, y, ang, length, k)
 
             def walk(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
+                # the reference: the compacting walk, unchanged since the session began
                 return _walk_rays(grid, *args)
 
             def jit(grid: PaddedGrid = grid, args: tuple[Any, ...] = args) -> np.ndarray:
                 return _jit_rays(_jit, grid, *args)
 
-            fns: list[Callable[[], Any]] = [ref, cur, merge, walk] + ([jit] if JIT else [])
-            t_ref, t_cur, t_merge, t_walk, *t_jit = race(fns, repeat, number)
-            want = ref()
+            fns: list[Callable[[], Any]] = [walk, cur, merge] + ([jit] if JIT else [])
+            t_walk, t_cur, t_merge, *t_jit = race(fns, repeat, number)
+            want = walk()
             out.append(
                 {
                     "kernel": "cast_rays",
@@ -324,10 +236,9 @@ def bench_rays(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str, 
                     "episodes": b,
                     "rays": int(args[0].size),
                     "current_ms": 1e3 * t_cur,
-                    "reference_ms": 1e3 * t_ref,
-                    "ratio_reference_over_current": t_ref / t_cur,
+                    "reference_ms": 1e3 * t_walk,
+                    "ratio_reference_over_current": t_walk / t_cur,
                     "forced_merge_ms": 1e3 * t_merge,
-                    "forced_walk_ms": 1e3 * t_walk,
                     **jit_figures(t_cur, t_jit),
                     "identical": all(same_floats(f(), want) for f in fns),
                 }
@@ -513,8 +424,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 + f" | identical {r['identical']}"
                 + (
-                    f" | forced merge {r['forced_merge_ms']:.3f}"
-                    f" / walk {r['forced_walk_ms']:.3f} ms"
+                    f" | forced merge {r['forced_merge_ms']:.3f} ms"
                     if "forced_merge_ms" in r
                     else ""
                 )

@@ -215,6 +215,32 @@ def walk_rays_kernel(
 
 
 @_njit
+def _probe_free(
+    free: np.ndarray,
+    base: float,
+    ca: float,
+    sa: float,
+    x: float,
+    y: float,
+    fr: np.ndarray,
+    look: float,
+    lo: float,
+    hix: float,
+    hiy: float,
+    cs: float,
+    exact_div: bool,
+    nc: int,
+) -> bool:
+    """Every look-ahead point of one probe direction (cos ``ca``, sin ``sa``) is free."""
+    for j in range(fr.shape[0]):
+        px = ca * fr[j] * look + x
+        py = sa * fr[j] * look + y
+        if not _free(free, base, px, py, lo, hix, hiy, cs, exact_div, nc):
+            return False
+    return True
+
+
+@_njit
 def _free(
     free: np.ndarray,
     base: float,
@@ -293,28 +319,16 @@ def object_paths_kernel(
             a = h * _DEG
             ca = np.cos(a)
             sa = np.sin(a)
-            ahead = True
-            for j in range(fr.shape[0]):
-                px = ca * fr[j] * look + x
-                py = sa * fr[j] * look + y
-                if not _free(free, be, px, py, lo, hix, hiy, cs, exact_div, nc):
-                    ahead = False
-                    break
-            if not ahead:
+            if not _probe_free(free, be, ca, sa, x, y, fr, look, lo, hix, hiy, cs, exact_div, nc):
                 code = 0
                 for p in range(probes.shape[0]):
                     a = h + probes[p]
                     a *= _DEG
                     ca = np.cos(a)
                     sa = np.sin(a)
-                    ok = True
-                    for j in range(fr.shape[0]):
-                        px = ca * fr[j] * look + x
-                        py = sa * fr[j] * look + y
-                        if not _free(free, be, px, py, lo, hix, hiy, cs, exact_div, nc):
-                            ok = False
-                            break
-                    if ok:
+                    if _probe_free(
+                        free, be, ca, sa, x, y, fr, look, lo, hix, hiy, cs, exact_div, nc
+                    ):
                         code += 1 << p
                 rate = turn_table[code + left_code[e, t]]
             new_h = h + rate
