@@ -294,6 +294,29 @@ def measure_point(label: str, generations: int, **changes: int) -> tuple[Point, 
     return point, co
 
 
+def joint_batch_points(co: Any, repeat: int = 5) -> list[dict[str, Any]]:
+    """A generation's joint batch (the collaboration's and the species' training problems,
+    ``evaluate_requests`` in process) whole and cut to a half and a sixth of each request:
+    what a job costs whatever its size, which is what bounds workers (docs/scaling.md)."""
+    from zeigler.task import EvalRequest, evaluate_requests
+
+    zs = ([co.collaboration] if co.collaboration is not None else []) + list(co.species.values())
+    reqs = [z.begin() for z in zs]
+    for z in zs:  # only the requests are wanted: leave every instance as it was
+        z._pending = None
+    out = []
+    for part in (1, 2, 6):
+        rr = [EvalRequest(r.task, r.rules, r.r0, r.seeds[: len(r.seeds) // part]) for r in reqs]
+        evaluate_requests(rr)  # warm-up (compiled kernels, caches)
+        best = float("inf")
+        for _ in range(repeat):
+            t0 = _clock()
+            evaluate_requests(rr)
+            best = min(best, _clock() - t0)
+        out.append({"share": f"1/{part}", "problems": sum(len(r.seeds) for r in rr), "s": best})
+    return out
+
+
 def eval_points(co: Any, quick: bool) -> list[dict[str, Any]]:
     """Controlled cost of one evaluation (``RobotTask.evaluate``, the bulk of a generation):
     the collaboration's best-so-far set on combined-task problems, one factor at a time —
@@ -428,6 +451,11 @@ def _print_table(res: dict[str, Any]) -> None:
                 f"{e['evaluate_s']:>8.3f}{e['evaluate_over_ref']:>7.2f}"
                 f"{e['ms_per_problem']:>11.2f}{e['robot_steps']:>13}{e['us_per_robot_step']:>9.1f}"
             )
+    if res.get("joint_batch_points"):
+        print("\na generation's joint batch in process, whole and cut (CPU, best of 5):")
+        for j in res["joint_batch_points"]:
+            share, n, ms = j["share"], j["problems"], j["s"] * 1e3
+            print(f"  {share:>4} of each request: {n:>4} problems  {ms:7.1f} ms")
     which = "the full run" if res.get("full") is not None else "the short runs"
     print(
         f"\npeak RSS: {res['peak_rss_mb']:.0f} MB ({which}; short runs, process trees "
@@ -522,6 +550,7 @@ def main(argv: list[str] | None = None) -> int:
             dict(e, evaluate_over_ref=round(e["evaluate_s"] / ref["batch_s"], 2))
             for e in eval_points(base_co, args.quick)
         ]
+        res["joint_batch_points"] = joint_batch_points(base_co, 2 if args.quick else 5)
     self_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     res["peak_rss_mb"] = max(peaks or short_peaks)
     res["peak_rss_mb_bench_process"] = self_mb

@@ -1,0 +1,99 @@
+"""The main job's coevolution with a ZeiglerConfig change, scored on held-out combined maps.
+
+Usage::
+
+    .venv/bin/python bench/coevolution_variant.py --seeds 1 2 3 4 5 6 7 8 \\
+        [--config '{"initial_space": "seed"}'] [--generations 100] [--maps 200] [--json]
+
+For each run seed: ``Coevolution`` as ``zeigler evolve rules/avoid.rule rules/track.rule``
+builds it (every instance with the changed configuration), ``--generations`` steps and
+the pending collaboration generation, then its ``collaboration.rule`` text — as the run
+directory would hold it — scored with ``zeigler run FILE --task combined --maps N``
+(held-out maps, SPEC D10). With ``--config '{}'`` the figures are the main job's
+(docs/results.md). Prints the success per seed, their mean and the reactive baseline's
+success on the same maps (the reference of the same run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parent.parent
+SEED_FILES = (REPO / "rules" / "avoid.rule", REPO / "rules" / "track.rule")
+
+
+def held_out(args: list[str], maps: int) -> dict[str, Any]:
+    """``zeigler run ARGS --task combined --maps N --json`` as a dict."""
+    cmd = [sys.executable, "-m", "zeigler", "run", *args, "--task", "combined"]
+    out = subprocess.run(
+        [*cmd, "--maps", str(maps), "--json"], capture_output=True, text=True, check=True
+    )
+    result: dict[str, Any] = json.loads(out.stdout)
+    return result
+
+
+def collaboration_text(seed: int, generations: int, changes: dict[str, Any]) -> str:
+    """The collaboration rule file of one run with the changed configuration."""
+    from robotsim.config import SimConfig
+    from zeigler.coevolve import (
+        Coevolution,
+        CoevolutionConfig,
+        RobotStateCollector,
+        rule_file_text,
+    )
+    from zeigler.config import ZeiglerConfig
+    from zeigler.robot_schema import robot_schema
+    from zeigler.robot_task import RobotTask
+    from zeigler.species import COLLABORATION, load_species
+
+    sim = SimConfig()
+    species = load_species([str(p) for p in SEED_FILES], robot_schema(sim))
+    tasks = {t: RobotTask(t, sim) for t in sorted({s.task for s in species} | {"combined"})}
+    zcfg = ZeiglerConfig().replace(**changes)
+    co = Coevolution(species, tasks, zcfg, CoevolutionConfig(), seed, RobotStateCollector(sim))
+    for _ in range(generations):
+        co.step()
+    co.finish()
+    assert co.collaboration is not None
+    return rule_file_text(COLLABORATION, co.collaboration, provenance=co.provenance)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
+    p.add_argument("--config", default="{}", help="ZeiglerConfig fields as JSON")
+    p.add_argument("--generations", type=int, default=100)
+    p.add_argument("--maps", type=int, default=200)
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    changes = json.loads(args.config)
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="coevolution-variant-") as tmp:
+        for seed in args.seeds:
+            path = Path(tmp) / f"collaboration-{seed}.rule"
+            path.write_text(collaboration_text(seed, args.generations, changes), encoding="utf-8")
+            res = held_out([str(path)], args.maps)
+            runs.append({"seed": seed, "success_rate": res["success_rate"]})
+    reactive = held_out(["--baseline", "reactive"], args.maps)["success_rate"]
+    mean = sum(r["success_rate"] for r in runs) / len(runs)
+    out = {"config": changes, "runs": runs, "mean_success": mean, "reactive_success": reactive}
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for r in runs:
+            print(f"run seed {r['seed']}: collaboration {100 * r['success_rate']:.1f}%")
+        print(
+            f"mean {100 * mean:.1f}% over {len(runs)} runs; reactive baseline "
+            f"{100 * reactive:.1f}% ({100 * mean / max(reactive, 1e-9):.0f}% of it)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
