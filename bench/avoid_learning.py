@@ -2,12 +2,14 @@
 
 Evolves the ``rules/avoid.rule`` species for G generations per run seed, then
 runs the evolved set, its seed set, a random rule set of the same size and the
-hand-written reactive controller on the same held-out maps (SPEC D10: never a
+hand-written reactive controller on the same held-out maps (``--task`` and
+``--seed-file`` measure another species the same way) (SPEC D10: never a
 training score). Prints each figure also as a ratio to the reactive controller
 measured in the same run.
 
     .venv/bin/python bench/avoid_learning.py [--seeds 3 4 5] [--generations 50]
         [--config '{"problem_space_size": 16}'] [--payoff progress|spec] [--json]
+        [--seed-file rules/track.rule --task track]
 
 ``--payoff progress`` (default) trains with the simulator's distance shaping
 (``SimConfig.distance_shaping``: a failed episode's payoff is scaled by the share
@@ -47,12 +49,15 @@ def main() -> None:
     ap.add_argument("--held-out", type=int, default=200)
     ap.add_argument("--config", default="{}", help="ZeiglerConfig fields as JSON")
     ap.add_argument("--payoff", default="progress", choices=["spec", "progress"])
+    ap.add_argument(
+        "--task", default="avoid", choices=["avoid", "track", "combined"], help="default: avoid"
+    )
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
 
     shaped = SimConfig(distance_shaping=a.payoff == "progress")
-    train = RobotTask("avoid", sim_config=shaped)
-    spec = RobotTask("avoid", sim_config=SimConfig(distance_shaping=False))
+    train = RobotTask(a.task, sim_config=shaped)
+    spec = RobotTask(a.task, sim_config=SimConfig(distance_shaping=False))
     seed = parse_file(a.seed_file, train.schema)
     cfg = ZeiglerConfig.from_json(json.loads(a.config))
     held = np.random.SeedSequence(HELD_OUT_ENTROPY).spawn(a.held_out)
@@ -62,13 +67,13 @@ def main() -> None:
         assert ev.success is not None
         return float(ev.credit.mean()), float(ev.success.mean())
 
-    react = run_episodes("avoid", ReactiveController(), held, spec.sim_config)
+    react = run_episodes(a.task, ReactiveController(), held, spec.sim_config)
     reactive = (float(100 * react.payoff.mean()), float(react.success.mean()))
     seeded = evaluate(seed.rules)
     runs = []
     for s in a.seeds:
         t0 = time.perf_counter()
-        z = Zeigler("avoider", seed, train, cfg, np.random.SeedSequence(s))
+        z = Zeigler(seed.header.species or "avoider", seed, train, cfg, np.random.SeedSequence(s))
         curve = [z.step().best_cr for _ in range(a.generations)]
         secs = time.perf_counter() - t0
         rng = np.random.default_rng(s)

@@ -3,15 +3,17 @@
 Usage::
 
     .venv/bin/python bench/coevolution_variant.py --seeds 1 2 3 4 5 6 7 8 \\
-        [--config '{"initial_space": "seed"}'] [--generations 100] [--maps 200] [--json]
+        [--config '{"initial_space": "seed"}'] [--coevolution '{"remerge": "every"}'] \\
+        [--seed-files rules/avoid.rule rules/track.rule] [--generations 100] [--maps 200] [--json]
 
 For each run seed: ``Coevolution`` as ``zeigler evolve rules/avoid.rule rules/track.rule``
 builds it (every instance with the changed configuration), ``--generations`` steps and
 the pending collaboration generation, then its ``collaboration.rule`` text — as the run
 directory would hold it — scored with ``zeigler run FILE --task combined --maps N``
 (held-out maps, SPEC D10). With ``--config '{}'`` the figures are the main job's
-(docs/results.md). Prints the success per seed, their mean and the reactive baseline's
-success on the same maps (the reference of the same run).
+(docs/results.md). Prints the success per seed, their mean, and as references measured
+in the same run the reactive baseline's success on the same maps and the seed files'
+acting jointly (the fitter on the combined task first, as the merge orders them).
 """
 
 from __future__ import annotations
@@ -38,7 +40,13 @@ def held_out(args: list[str], maps: int) -> dict[str, Any]:
     return result
 
 
-def collaboration_text(seed: int, generations: int, changes: dict[str, Any]) -> str:
+def collaboration_text(
+    seed: int,
+    generations: int,
+    changes: dict[str, Any],
+    coevolution: dict[str, Any] | None = None,
+    seed_files: tuple[Path, ...] = SEED_FILES,
+) -> str:
     """The collaboration rule file of one run with the changed configuration."""
     from robotsim.config import SimConfig
     from zeigler.coevolve import (
@@ -53,10 +61,11 @@ def collaboration_text(seed: int, generations: int, changes: dict[str, Any]) -> 
     from zeigler.species import COLLABORATION, load_species
 
     sim = SimConfig()
-    species = load_species([str(p) for p in SEED_FILES], robot_schema(sim))
+    species = load_species([str(p) for p in seed_files], robot_schema(sim))
     tasks = {t: RobotTask(t, sim) for t in sorted({s.task for s in species} | {"combined"})}
     zcfg = ZeiglerConfig().replace(**changes)
-    co = Coevolution(species, tasks, zcfg, CoevolutionConfig(), seed, RobotStateCollector(sim))
+    ccfg = CoevolutionConfig(**(coevolution or {}))
+    co = Coevolution(species, tasks, zcfg, ccfg, seed, RobotStateCollector(sim))
     for _ in range(generations):
         co.step()
     co.finish()
@@ -68,21 +77,41 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     p.add_argument("--config", default="{}", help="ZeiglerConfig fields as JSON")
+    p.add_argument("--coevolution", default="{}", help="CoevolutionConfig fields as JSON")
+    p.add_argument("--seed-files", nargs="+", type=Path, default=list(SEED_FILES))
     p.add_argument("--generations", type=int, default=100)
     p.add_argument("--maps", type=int, default=200)
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     changes = json.loads(args.config)
+    coevolution = json.loads(args.coevolution)
+    seed_files = tuple(args.seed_files)
     runs = []
     with tempfile.TemporaryDirectory(prefix="coevolution-variant-") as tmp:
         for seed in args.seeds:
             path = Path(tmp) / f"collaboration-{seed}.rule"
-            path.write_text(collaboration_text(seed, args.generations, changes), encoding="utf-8")
+            path.write_text(
+                collaboration_text(seed, args.generations, changes, coevolution, seed_files),
+                encoding="utf-8",
+            )
             res = held_out([str(path)], args.maps)
             runs.append({"seed": seed, "success_rate": res["success_rate"]})
     reactive = held_out(["--baseline", "reactive"], args.maps)["success_rate"]
+    # the seed files acting jointly, the fitter on the combined task first (as merged)
+    jointly = max(
+        held_out([str(f) for f in order], args.maps)["success_rate"]
+        for order in (seed_files, seed_files[::-1])
+    )
     mean = sum(r["success_rate"] for r in runs) / len(runs)
-    out = {"config": changes, "runs": runs, "mean_success": mean, "reactive_success": reactive}
+    out = {
+        "config": changes,
+        "coevolution": coevolution,
+        "seed_files": [str(f) for f in seed_files],
+        "runs": runs,
+        "mean_success": mean,
+        "reactive_success": reactive,
+        "seed_files_success": jointly,
+    }
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -90,7 +119,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"run seed {r['seed']}: collaboration {100 * r['success_rate']:.1f}%")
         print(
             f"mean {100 * mean:.1f}% over {len(runs)} runs; reactive baseline "
-            f"{100 * reactive:.1f}% ({100 * mean / max(reactive, 1e-9):.0f}% of it)"
+            f"{100 * reactive:.1f}% ({100 * mean / max(reactive, 1e-9):.0f}% of it); "
+            f"seed files jointly {100 * jointly:.1f}%; better than them in "
+            f"{sum(r['success_rate'] > jointly for r in runs)} of {len(runs)}"
         )
     return 0
 

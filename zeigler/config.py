@@ -14,6 +14,7 @@ Model = Literal["original", "modified"]
 NewRuleStrength = Literal["zero", "parent"]
 StrengthFrom = Literal["rating", "utility", "incumbent"]
 InitialSpace = Literal["random", "seed"]
+BestMode = Literal["rated", "incumbent"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,6 +56,10 @@ class ZeiglerConfig:
         initial_space: the first problem space is the seed rules plus random
             first-population rules up to M (``"random"``) or the seed rules alone
             (``"seed"``; M then starts at the seed's size).
+        best_mode: what best mode selects: the M+P best-rated rules reduced to M
+            (``"rated"``, SPEC §5) or the best-so-far set's rules, topped up by
+            rating when weeding took some (``"incumbent"``: best mode then tries the
+            new rules against the accepted set; docs/fidelity.md D8).
     """
 
     model: Model = "modified"
@@ -76,6 +81,7 @@ class ZeiglerConfig:
     strength_from: StrengthFrom = "utility"
     max_span: int = 0
     initial_space: InitialSpace = "random"
+    best_mode: BestMode = "rated"
 
     def __post_init__(self) -> None:
         if self.model not in ("original", "modified"):
@@ -89,6 +95,8 @@ class ZeiglerConfig:
             raise ZeiglerError(
                 f"initial_space must be 'random' or 'seed', not {self.initial_space!r}"
             )
+        if self.best_mode not in ("rated", "incumbent"):
+            raise ZeiglerError(f"best_mode must be 'rated' or 'incumbent', not {self.best_mode!r}")
         if self.new_rule_strength not in ("zero", "parent"):
             raise ZeiglerError(
                 f"new_rule_strength must be 'zero' or 'parent', not {self.new_rule_strength!r}"

@@ -30,11 +30,11 @@ from zeigler.credit import (
     utilization,
 )
 from zeigler.history import HistoryEntry, RuleHistory
-from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json
+from zeigler.master import MasterRule, MasterRuleSet, rule_set_from_json, rule_set_to_json
 from zeigler.operators import generate_rules, rule_key
 from zeigler.population import initial_population
 from zeigler.rundir import Fragment, canonical
-from zeigler.selection import select
+from zeigler.selection import select, select_incumbent
 from zeigler.task import EvalRequest, Evaluation, Task, evaluate_requests
 from zeigler.weeding import weed
 
@@ -110,6 +110,12 @@ def normalised_strengths(ratings: dict[int, float]) -> dict[int, float]:
     if span <= 0.0:
         return dict.fromkeys(ratings, 1.0)
     return {i: round((r - lo) / span, STRENGTH_DECIMALS) for i, r in ratings.items()}
+
+
+def _firing_key(e: MasterRule) -> tuple[float, int, bool, int]:
+    """Sort key of a problem space's firing order (:meth:`Zeigler.space_rules`)."""
+    seed = e.origin == "seed"
+    return (-e.rule.strength, -e.created, not seed, e.rule_id if seed else -e.rule_id)
 
 
 class Zeigler:
@@ -191,9 +197,12 @@ class Zeigler:
     # --- the generation -------------------------------------------------------------------------
 
     def space_rules(self) -> tuple[tuple[int, ...], tuple[Rule, ...]]:
-        """The next problem space in firing order: strength high to low, newer first on ties."""
+        """The next problem space in firing order: strength high to low; on ties the newer
+        rule first, seed rules before other rules of their generation and in the seed
+        file's order, other rules of one generation the later-made first
+        (docs/fidelity.md "First population")."""
         entries = [self.master.get(i) for i in self.space_ids]
-        entries.sort(key=lambda e: (-e.rule.strength, -e.created, -e.rule_id))
+        entries.sort(key=_firing_key)
         return tuple(e.rule_id for e in entries), tuple(e.rule for e in entries)
 
     def step(self) -> GenerationReport:
@@ -274,7 +283,10 @@ class Zeigler:
         next_mode: Mode = "experimental" if mode == "best" else "best"
         m = min(len(self.best.rules), cfg.problem_space_size, len(self.master))
         ratings = {e.rule_id: e.rating for e in self.master}
-        selected = select(next_mode, ratings, m, cfg.p_best, cfg.p_random, self.rng)
+        if next_mode == "best" and cfg.best_mode == "incumbent":
+            selected = select_incumbent(ratings, self.best_rule_ids(), m, self.rng)
+        else:
+            selected = select(next_mode, ratings, m, cfg.p_best, cfg.p_random, self.rng)
         strengths = normalised_strengths(self._strength_values())
         if cfg.strength_from == "incumbent":
             strengths = self._incumbent_strengths(strengths)

@@ -12,7 +12,13 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["experimental_cutoff", "select", "select_best", "select_experimental"]
+__all__ = [
+    "experimental_cutoff",
+    "select",
+    "select_best",
+    "select_experimental",
+    "select_incumbent",
+]
 
 
 def experimental_cutoff(best: float, worst: float) -> float:
@@ -93,6 +99,25 @@ def select_experimental(
     randoms = _reduce(others, p_c, rng)
     union = above + randoms
     chosen = _fill(_reduce(union, m, rng), ratings, m, rng)
+    return tuple(sorted(chosen))
+
+
+def select_incumbent(
+    ratings: Mapping[int, float | None],
+    incumbent: Sequence[int],
+    m: int,
+    rng: np.random.Generator,
+) -> tuple[int, ...]:
+    """Best mode from the incumbent (``best_mode="incumbent"``, docs/fidelity.md D8): the
+    best-so-far set's rules still in the master set (the best-rated M when more), topped
+    up to M by rating (then random unrated rules), so that the generation's new rules
+    are tried against the accepted set."""
+    _check(ratings, m)
+    have = [i for i in dict.fromkeys(incumbent) if i in ratings]
+    if len(have) > m:
+        rank = {i: k for k, i in enumerate(_ranked(ratings))}
+        have = sorted(have, key=lambda i: (rank.get(i, len(rank)), i))[:m]
+    chosen = _fill(have, ratings, m, rng)
     return tuple(sorted(chosen))
 
 

@@ -65,6 +65,15 @@ def test_first_population_and_first_space() -> None:
     assert [e.rule for e in seeds] == list(seed_set().rules)
     assert all(e.created == 0 for e in z.master)
     assert len(z.space_ids) == 12 and {e.rule_id for e in seeds} <= set(z.space_ids)
+    # initial_space="seed": the first problem space is the seed set alone
+    s = Zeigler(
+        "p",
+        seed_set(),
+        PursuitTask(),
+        SMALL.replace(initial_space="seed"),
+        np.random.SeedSequence(1),
+    )
+    assert s.space_ids == tuple(e.rule_id for e in s.master if e.origin == "seed")
 
 
 def test_every_generation_selects_exactly_m_master_rules_and_modes_alternate() -> None:
@@ -133,6 +142,21 @@ def test_strengths_are_normalised_values_in_the_next_space(source: str) -> None:
     assert all(0.0 <= r.strength <= 1.0 for r in rules)
     strengths = [r.strength for r in rules]
     assert strengths == sorted(strengths, reverse=True)
+
+
+def test_firing_order_on_ties_keeps_the_seed_files_order() -> None:
+    """Equal strengths: newer generation first, seed rules first and in file order, other
+    rules of one generation the later-made first."""
+    rules = PursuitTask().optimal_rules()[:3]
+    z = Zeigler("p", RuleSet(rules), PursuitTask(), SMALL, np.random.SeedSequence(4))
+    seed_ids = [e.rule_id for e in z.master if e.origin == "seed"]
+    made = [e.rule_id for e in z.master if e.origin != "seed"][:2]
+    later = z.master.add(rules[0], 1, origin="mutation")
+    for i in (*seed_ids, *made, later):
+        z.master.set_rule(i, z.master.get(i).rule.with_strength(0.5))
+    z.space_ids = (made[0], *seed_ids[::-1], made[1], later)
+    ids, _ = z.space_rules()
+    assert ids == (later, *seed_ids, made[1], made[0])
 
 
 def test_weeding_removes_rules() -> None:

@@ -7,7 +7,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from zeigler.selection import experimental_cutoff, select, select_best, select_experimental
+from zeigler.selection import (
+    experimental_cutoff,
+    select,
+    select_best,
+    select_experimental,
+    select_incumbent,
+)
 
 
 def rng(seed: int = 0) -> np.random.Generator:
@@ -37,6 +43,16 @@ def test_best_mode_tops_up_with_unrated_rules_when_too_few_are_rated() -> None:
     ratings = {0: 1.0, 1: None, 2: None}
     out = select_best(ratings, 2, 5, rng())
     assert 0 in out and len(out) == 2
+
+
+def test_incumbent_mode_keeps_the_best_so_far_rules() -> None:
+    ratings = {0: 10.0, 1: 30.0, 2: 20.0, 3: None, 4: 5.0}
+    # the incumbent's rules still in the master set (7 was weeded), topped up by rating
+    assert select_incumbent(ratings, [4, 7, 0], 3, rng()) == (0, 1, 4)
+    # more incumbent rules than M: the best-rated of them
+    assert select_incumbent(ratings, [4, 0, 2, 3], 2, rng()) == (0, 2)
+    # an unrated incumbent rule ranks below the rated ones
+    assert select_incumbent(ratings, [3, 4], 1, rng()) == (4,)
 
 
 def test_experimental_mode_by_hand() -> None:
