@@ -7,13 +7,14 @@ Usage::
         [--seed-files rules/avoid.rule rules/track.rule] [--generations 100] [--maps 200] [--json]
 
 For each run seed: ``Coevolution`` as ``zeigler evolve rules/avoid.rule rules/track.rule``
-builds it (every instance with the changed configuration), ``--generations`` steps and
-the pending collaboration generation, then its ``collaboration.rule`` text — as the run
-directory would hold it — scored with ``zeigler run FILE --task combined --maps N``
-(held-out maps, SPEC D10). With ``--config '{}'`` the figures are the main job's
-(docs/results.md). Prints the success per seed, their mean, and as references measured
-in the same run the reactive baseline's success on the same maps and the seed files'
-acting jointly (the fitter on the combined task first, as the merge orders them).
+builds it (every instance with ``coevolution_zeigler_config()`` and the changed
+configuration), ``--generations`` steps and the pending collaboration generation,
+then its ``collaboration.rule`` text — as the run directory would hold it — scored
+with ``zeigler run FILE --task combined --maps N`` (held-out maps, SPEC D10). With
+``--config '{}'`` the figures are the main job's (docs/results.md). Prints the
+success per seed, their mean, and as references measured in the same run the
+reactive baseline's success on the same maps and the seed files' acting jointly
+(the fitter on the combined task first, as the merge orders them).
 """
 
 from __future__ import annotations
@@ -53,9 +54,9 @@ def collaboration_text(
         Coevolution,
         CoevolutionConfig,
         RobotStateCollector,
+        coevolution_zeigler_config,
         rule_file_text,
     )
-    from zeigler.config import ZeiglerConfig
     from zeigler.robot_schema import robot_schema
     from zeigler.robot_task import RobotTask
     from zeigler.species import COLLABORATION, load_species
@@ -63,7 +64,7 @@ def collaboration_text(
     sim = SimConfig()
     species = load_species([str(p) for p in seed_files], robot_schema(sim))
     tasks = {t: RobotTask(t, sim) for t in sorted({s.task for s in species} | {"combined"})}
-    zcfg = ZeiglerConfig().replace(**changes)
+    zcfg = coevolution_zeigler_config().replace(**changes)
     ccfg = CoevolutionConfig(**(coevolution or {}))
     co = Coevolution(species, tasks, zcfg, ccfg, seed, RobotStateCollector(sim))
     for _ in range(generations):

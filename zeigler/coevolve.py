@@ -66,6 +66,7 @@ if TYPE_CHECKING:
     from zeigler.evolve import GenerationReport, Zeigler
 
 __all__ = [
+    "COEVOLUTION_SEARCH",
     "HELD_OUT_KEY",
     "Coevolution",
     "CoevolutionConfig",
@@ -74,6 +75,7 @@ __all__ = [
     "MergeReport",
     "RobotStateCollector",
     "StateCollector",
+    "coevolution_zeigler_config",
     "fallback_rules",
     "held_out_seeds",
     "history_lines",
@@ -87,9 +89,22 @@ MERGE_KEY = 2
 #: Spawn key of held-out evaluation problems (never used in training).
 HELD_OUT_KEY = 9
 
+#: ZeiglerConfig changes a coevolution makes for every instance (``zeigler evolve`` with two
+#: or more seed files; :func:`coevolution_zeigler_config`): best mode searches around the
+#: best-so-far set, which runs with the strengths it was accepted with. Held-out
+#: collaboration success over 24 run seeds, 41.1% against 37.6% with SPEC §5's best mode;
+#: one species alone keeps SPEC §5's (better from a weak seed; docs/fidelity.md,
+#: "Coevolution — search around the incumbent").
+COEVOLUTION_SEARCH: Mapping[str, str] = {"best_mode": "incumbent", "strength_from": "incumbent"}
+
 Remerge = Literal["on-change", "every"]
 Strengths = Literal["joint", "credit"]
 Fitness = Literal["combined", "own"]
+
+
+def coevolution_zeigler_config(base: ZeiglerConfig | None = None) -> ZeiglerConfig:
+    """``base`` (default: the defaults) with :data:`COEVOLUTION_SEARCH` applied."""
+    return (ZeiglerConfig() if base is None else base).replace(**COEVOLUTION_SEARCH)
 
 
 def held_out_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:

@@ -59,7 +59,8 @@ class ZeiglerConfig:
         best_mode: what best mode selects: the M+P best-rated rules reduced to M
             (``"rated"``, SPEC §5) or the best-so-far set's rules, topped up by
             rating when weeding took some (``"incumbent"``: best mode then tries the
-            new rules against the accepted set; docs/fidelity.md D8).
+            new rules against the accepted set; docs/fidelity.md "First population"; a
+            coevolution sets it, zeigler.coevolve.COEVOLUTION_SEARCH).
     """
 
     model: Model = "modified"

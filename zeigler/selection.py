@@ -108,7 +108,7 @@ def select_incumbent(
     m: int,
     rng: np.random.Generator,
 ) -> tuple[int, ...]:
-    """Best mode from the incumbent (``best_mode="incumbent"``, docs/fidelity.md D8): the
+    """Best mode from the incumbent (``best_mode="incumbent"``, docs/fidelity.md): the
     best-so-far set's rules still in the master set (the best-rated M when more), topped
     up to M by rating (then random unrated rules), so that the generation's new rules
     are tried against the accepted set."""

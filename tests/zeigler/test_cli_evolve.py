@@ -76,6 +76,9 @@ def test_run_directory_holds_every_output(base_run: Path) -> None:
     assert [s["name"] for s in cfg["species"]] == [AVOID, TRACK]
     assert cfg["species"][0]["text"] == Path(SEEDS[0]).read_text()
     assert cfg["seed"] == 7 and cfg["zeigler"]["max_population"] == 60
+    # a coevolution searches around the incumbents (zeigler.coevolve.COEVOLUTION_SEARCH)
+    assert cfg["zeigler"]["best_mode"] == "incumbent"
+    assert cfg["zeigler"]["strength_from"] == "incumbent"
     assert (base_run / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -116,6 +119,8 @@ def test_one_species_evolves_alone(tmp_path: Path) -> None:
     assert {json.loads(x)["species"] for x in (out / "history.jsonl").read_text().splitlines()} == {
         AVOID
     }
+    cfg = json.loads((out / "config.json").read_text())["config"]["zeigler"]
+    assert (cfg["best_mode"], cfg["strength_from"]) == ("rated", "utility")  # SPEC §5
 
 
 def test_plain_progress_lines_when_not_a_terminal(

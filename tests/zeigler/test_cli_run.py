@@ -70,6 +70,15 @@ def test_several_files_run_as_a_collaboration_on_the_combined_task(
     assert d["task"] == "combined" and "+" in str(d["controller"])
 
 
+def test_failures_are_counted_by_reason(capsys: pytest.CaptureFixture[str]) -> None:
+    d = run_json(capsys, "--baseline", "random", "--task", "combined", "--maps", "20")
+    failures = d["failures"]
+    assert isinstance(failures, dict) and set(failures) == {"collision", "lost", "too_close"}
+    assert sum(failures.values()) == round(20 * (1 - d["success_rate"]))  # type: ignore[operator]
+    assert main(["run", "--baseline", "random", "--task", "combined", "--maps", "20"]) == 0
+    assert "failed: " in capsys.readouterr().out
+
+
 def test_plain_output_names_the_interval(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", SEEDS[1], "--maps", "5", "--task", "combined"]) == 0
     out = capsys.readouterr().out

@@ -102,6 +102,10 @@ def _zeigler_config(args: argparse.Namespace) -> Any:
         changes["retest_problems"] = args.retest
     if args.model is not None:
         changes["model"] = args.model
+    if len(args.files) > 1:  # a coevolution (zeigler.coevolve.COEVOLUTION_SEARCH)
+        from zeigler.coevolve import COEVOLUTION_SEARCH
+
+        changes.update(COEVOLUTION_SEARCH)
     return base.replace(**changes)
 
 

@@ -202,6 +202,11 @@ def run(args: argparse.Namespace) -> int:
             render_episode(res, args.render, episode=0, config=sim)
         except OSError as e:
             raise ZeiglerError(f"{args.render}: cannot write the picture: {e}") from None
+    from robotsim.tasks import Failure
+
+    failures = {
+        f.name.lower(): int(np.sum(res.failure == f)) for f in Failure if f is not Failure.NONE
+    }
     out: dict[str, Any] = {
         "task": task,
         "maps": n,
@@ -212,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
         "ci_low": lo,
         "ci_high": hi,
         "mean_payoff": mean_payoff,
+        "failures": failures,
     }
     if args.json:
         print(json.dumps(out, sort_keys=True))
@@ -222,6 +228,9 @@ def run(args: argparse.Namespace) -> int:
             f"{sim.obstacle_density:g}): success {100 * rate:.1f}% "
             f"(95% CI {100 * lo:.1f}-{100 * hi:.1f}%), mean payoff {mean_payoff:.3f}"
         )
+        if n > wins:
+            why = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in failures.items() if v)
+            print(f"  failed: {why} (of {n})")
     if args.trace:
         from rulelang.engine import Engine
         from rulelang.trace import render_trace
