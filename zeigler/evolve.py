@@ -40,7 +40,9 @@ from zeigler.weeding import weed
 
 __all__ = ["STATE_FORMAT", "GenerationReport", "Zeigler", "normalised_strengths"]
 
-STATE_FORMAT = "zeigler-species/1"
+#: /2 (fourth session): seed rules fire in their file's order on equal strengths, so a
+#: state saved before would not resume as it ran
+STATE_FORMAT = "zeigler-species/2"
 
 Mode = Literal["best", "experimental"]
 

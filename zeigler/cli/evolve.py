@@ -32,7 +32,7 @@ DEFAULT_GENERATIONS = 100
 DEFAULT_SEED = 1
 #: Format tag of the evolve command's configuration and checkpoint.
 CONFIG_VERSION = "zeigler-evolve/1"
-CHECKPOINT_VERSION = "zeigler-evolve-checkpoint/2"
+CHECKPOINT_VERSION = "zeigler-evolve-checkpoint/3"
 #: curves.png is redrawn at most this often (wall seconds) while a run goes on, and at its end
 CURVES_EVERY_S = 30.0
 #: the rule files are rewritten when a best-so-far set changed, every RULES_EVERY
