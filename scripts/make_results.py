@@ -227,6 +227,8 @@ class Evaluation:
     maps: int
     density: float
     seed: int
+    #: failed episodes by reason (collision, lost, too_close)
+    failures: dict[str, int]
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any], where: str) -> Evaluation:
@@ -239,6 +241,7 @@ class Evaluation:
                 maps=int(d["maps"]),
                 density=float(d["density"]),
                 seed=int(d["seed"]),
+                failures={str(k): int(v) for k, v in d["failures"].items()},
             )
         except (KeyError, TypeError, ValueError) as e:
             raise ResultsError(f"{where}: unexpected JSON ({e!r}): {dict(d)}") from None
@@ -610,6 +613,14 @@ def pp(x: float) -> str:
     return f"{100 * x:+.1f} pp"
 
 
+def failures(ev: Mapping[str, Any]) -> str:
+    """The episodes that failed, by reason (``zeigler run --json``'s ``failures``)."""
+    f = ev.get("failures")
+    if not isinstance(f, Mapping):
+        return "—"
+    return " / ".join(str(f.get(k, 0)) for k in ("collision", "lost", "too_close"))
+
+
 def table(header: Sequence[str], body: Iterable[Sequence[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(row) + " |" for row in body]
@@ -748,10 +759,22 @@ def section_heldout(res: Results) -> str:
                 pct(ev["success_rate"]),
                 interval(ev),
                 f"{ev['mean_payoff']:.3f}",
+                failures(ev),
             ]
         )
     out.append(
-        table(["controller", "run", "rules", "success", "95% interval", "mean payoff"], body)
+        table(
+            [
+                "controller",
+                "run",
+                "rules",
+                "success",
+                "95% interval",
+                "mean payoff",
+                "failed: collision / lost / too close",
+            ],
+            body,
+        )
     )
     if len(res.default_runs) > 1:
         runs = res.default_runs
