@@ -720,30 +720,50 @@ def _inject(z: Zeigler, rules: Sequence[Rule]) -> tuple[int, ...]:
     return ids
 
 
+def _collect_job(
+    job: tuple[str, Any, tuple[Representative, ...], tuple[np.random.SeedSequence, ...]],
+) -> list[dict[str, int]]:
+    """One state-collection job (:class:`RobotStateCollector`), picklable for the workers."""
+    from robotsim.batch import run_episodes
+    from robotsim.config import obs_names
+
+    task, sim, reps, seeds = job
+    ctl = JointController(reps, obs_names(sim), record=True)
+    run_episodes(task, ctl, list(seeds), sim)
+    return ctl.recorded_states()
+
+
 class RobotStateCollector:
     """Collects merge states by running representatives together in the robot simulator.
 
     Args:
         sim_config: the simulator configuration (``robotsim.config.SimConfig``).
         task: the task the joint episodes run (``combined``).
+        executor: runs the joint episodes as one job (``zeigler.parallel.map_batches``),
+            so that with workers the main process never steps the simulator; None = in
+            process. The states do not depend on it.
     """
 
-    def __init__(self, sim_config: Any = None, task: str = "combined") -> None:
+    def __init__(
+        self, sim_config: Any = None, task: str = "combined", executor: Any = None
+    ) -> None:
         from robotsim.config import SimConfig, obs_names
 
         self.sim_config = sim_config or SimConfig()
         self.task = task
         self.sensors = obs_names(self.sim_config)
+        self.executor = executor
 
     def collect(
         self, representatives: Sequence[Representative], seeds: Sequence[np.random.SeedSequence]
     ) -> list[dict[str, int]]:
         """Every state the joint controller acted in, episode by episode in lockstep order."""
-        from robotsim.batch import run_episodes
+        job = (self.task, self.sim_config, tuple(representatives), tuple(seeds))
+        if self.executor is None:
+            return _collect_job(job)
+        from zeigler.parallel import map_batches
 
-        ctl = JointController(representatives, self.sensors, record=True)
-        run_episodes(self.task, ctl, list(seeds), self.sim_config)
-        return ctl.recorded_states()
+        return map_batches(self.executor, _collect_job, [job])[0]
 
 
 # -- run directory outputs -------------------------------------------------------------------

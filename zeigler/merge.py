@@ -326,10 +326,8 @@ def merge_on_states(
     table: dict[tuple[object, ...], _Acc] = {}
     pair_cache: dict[tuple[int, ...], MergedRule | None] = {}
     silent = 0
-    for t, state in enumerate(states):
-        idx = tuple(
-            -1 if (i := firing_index(rep.rules, state)) is None else i for rep in representatives
-        )
+    states = list(states)
+    for t, idx in enumerate(_acting_indices(representatives, states)):
         merged = pair_cache.get(idx)
         if merged is None and idx not in pair_cache:
             merged = fold_rules(representatives, idx)
@@ -356,6 +354,27 @@ def merge_on_states(
         silent,
         max(r.fitness for r in representatives),
     )
+
+
+def _acting_indices(
+    representatives: Sequence[Representative], states: Sequence[Mapping[str, int]]
+) -> list[tuple[int, ...]]:
+    """Per state, the index of the rule each representative fires there (-1: none).
+
+    :func:`acting_rules` over all states at once when they share one sensor list (as a
+    collector's states do), else :func:`firing_index` state by state; the same answer.
+    """
+    if not states:
+        return []
+    sensors = tuple(states[0])
+    if any(tuple(s) != sensors for s in states):
+        return [
+            tuple(-1 if (i := firing_index(r.rules, s)) is None else i for r in representatives)
+            for s in states
+        ]
+    table = np.array([[s[k] for k in sensors] for s in states], dtype=np.int64)
+    cols = np.stack([acting_rules(r.rules, table, sensors) for r in representatives], axis=1)
+    return [tuple(int(v) for v in row) for row in cols.tolist()]
 
 
 def fold_rules(representatives: Sequence[Representative], idx: Sequence[int]) -> MergedRule | None:

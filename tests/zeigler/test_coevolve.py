@@ -418,3 +418,25 @@ def test_the_collaboration_gets_a_scaled_problem_space() -> None:
     for bad in (0, -1.0, True):
         with pytest.raises(ZeiglerError):
             CoevolutionConfig(collaboration_scale=bad)
+
+
+def test_robot_state_collector_gives_the_same_states_through_workers() -> None:
+    from pathlib import Path
+
+    from robotsim.config import SimConfig
+    from rulelang.parser import parse_file
+    from zeigler.coevolve import RobotStateCollector
+    from zeigler.parallel import make_executor
+    from zeigler.robot_schema import robot_schema
+
+    root = Path(__file__).resolve().parents[2]
+    schema = robot_schema(SimConfig())
+    reps = [
+        Representative.from_rule_set(name, parse_file(root / "rules" / f"{name}.rule", schema), 0.5)
+        for name in ("track", "avoid")
+    ]
+    seeds = np.random.SeedSequence(5).spawn(4)
+    alone = RobotStateCollector().collect(reps, seeds)
+    with make_executor(workers=2) as pool:
+        shipped = RobotStateCollector(executor=pool).collect(reps, seeds)
+    assert alone and shipped == alone

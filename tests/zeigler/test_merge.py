@@ -193,6 +193,9 @@ def test_merge_on_states_covers_each_case_with_provenance() -> None:
     rs = merged.rule_set()
     assert len(rs) == 4 and rs.rules[0].strength == pytest.approx(0.7)
     assert merged.provenance()[(eq.rule.conditions, eq.rule.actions)] == eq.sources
+    # states whose sensors come in another order take the state-by-state path: same set
+    mixed = [dict(reversed(list(x.items()))) if k % 2 else x for k, x in enumerate(states)]
+    assert merge_on_states([avoid, track], mixed) == merged
 
 
 def test_three_species_fold_left() -> None:

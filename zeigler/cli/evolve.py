@@ -361,7 +361,7 @@ def run(args: argparse.Namespace) -> int:
     with make_executor(args.workers, args.scheduler) as pool:
         executor = None if pool.kind == "serial" else pool
         tasks = {t: RobotTask(t, r.sim, executor=executor) for t in sorted(task_names)}
-        collector = RobotStateCollector(r.sim) if len(r.species) > 1 else None
+        collector = RobotStateCollector(r.sim, executor=executor) if len(r.species) > 1 else None
         if state is None:
             co = Coevolution(r.species, tasks, r.zcfg, r.coevo, r.seed, collector)
         else:
