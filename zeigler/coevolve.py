@@ -94,7 +94,7 @@ HELD_OUT_KEY = 9
 #: best-so-far set, which runs with the strengths it was accepted with. Held-out
 #: collaboration success over 24 run seeds, 41.1% against 37.6% with SPEC §5's best mode;
 #: one species alone keeps SPEC §5's (better from a weak seed; docs/fidelity.md,
-#: "Coevolution — search around the incumbent").
+#: "Coevolution — the fourth session").
 COEVOLUTION_SEARCH: Mapping[str, str] = {"best_mode": "incumbent", "strength_from": "incumbent"}
 
 Remerge = Literal["on-change", "every"]
@@ -747,11 +747,10 @@ class RobotStateCollector:
     def __init__(
         self, sim_config: Any = None, task: str = "combined", executor: Any = None
     ) -> None:
-        from robotsim.config import SimConfig, obs_names
+        from robotsim.config import SimConfig
 
         self.sim_config = sim_config or SimConfig()
         self.task = task
-        self.sensors = obs_names(self.sim_config)
         self.executor = executor
 
     def collect(

@@ -102,11 +102,12 @@ def _zeigler_config(args: argparse.Namespace) -> Any:
         changes["retest_problems"] = args.retest
     if args.model is not None:
         changes["model"] = args.model
-    if len(args.files) > 1:  # a coevolution (zeigler.coevolve.COEVOLUTION_SEARCH)
-        from zeigler.coevolve import COEVOLUTION_SEARCH
+    cfg = base.replace(**changes)
+    if len(args.files) > 1:  # a coevolution searches around its incumbents
+        from zeigler.coevolve import coevolution_zeigler_config
 
-        changes.update(COEVOLUTION_SEARCH)
-    return base.replace(**changes)
+        cfg = coevolution_zeigler_config(cfg)
+    return cfg
 
 
 def _sim_to_json(sim: Any) -> dict[str, Any]:
