@@ -4,7 +4,8 @@ Usage::
 
     .venv/bin/python bench/coevolution_variant.py --seeds 1 2 3 4 5 6 7 8 \\
         [--config '{"initial_space": "seed"}'] [--coevolution '{"remerge": "every"}'] \\
-        [--seed-files rules/avoid.rule rules/track.rule] [--generations 100] [--maps 200] [--json]
+        [--seed-files rules/avoid.rule rules/track.rule] [--generations 100] [--maps 200] \\
+        [--json] [--trace]
 
 For each run seed: ``Coevolution`` as ``zeigler evolve rules/avoid.rule rules/track.rule``
 builds it (every instance with ``coevolution_zeigler_config()`` and the changed
@@ -47,8 +48,10 @@ def collaboration_text(
     changes: dict[str, Any],
     coevolution: dict[str, Any] | None = None,
     seed_files: tuple[Path, ...] = SEED_FILES,
+    trace: bool = False,
 ) -> str:
-    """The collaboration rule file of one run with the changed configuration."""
+    """The collaboration rule file of one run with the changed configuration; ``trace``
+    prints each generation's modes, CRs and acceptances to stderr."""
     from robotsim.config import SimConfig
     from zeigler.coevolve import (
         Coevolution,
@@ -68,7 +71,18 @@ def collaboration_text(
     ccfg = CoevolutionConfig(**(coevolution or {}))
     co = Coevolution(species, tasks, zcfg, ccfg, seed, RobotStateCollector(sim))
     for _ in range(generations):
-        co.step()
+        rep = co.step()
+        if trace:
+            parts = [(n, r) for n, r in rep.species]
+            if rep.collaboration is not None:
+                parts.append((COLLABORATION, rep.collaboration))
+            cells = (
+                f"{n} {r.mode[0]} cr {r.cr:5.1f} best {r.best_cr:5.1f}{'*' if r.accepted else ' '}"
+                for n, r in parts
+            )
+            merge = " | merge" if rep.merge is not None else ""
+            line = f"seed {seed} gen {rep.generation:3d}: " + " | ".join(cells) + merge
+            print(line, file=sys.stderr)
     co.finish()
     assert co.collaboration is not None
     return rule_file_text(COLLABORATION, co.collaboration, provenance=co.provenance)
@@ -83,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--generations", type=int, default=100)
     p.add_argument("--maps", type=int, default=200)
     p.add_argument("--json", action="store_true")
+    p.add_argument(
+        "--trace", action="store_true", help="per generation: mode, CR, best-so-far (* accepted)"
+    )
     args = p.parse_args(argv)
     changes = json.loads(args.config)
     coevolution = json.loads(args.coevolution)
@@ -92,7 +109,9 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             path = Path(tmp) / f"collaboration-{seed}.rule"
             path.write_text(
-                collaboration_text(seed, args.generations, changes, coevolution, seed_files),
+                collaboration_text(
+                    seed, args.generations, changes, coevolution, seed_files, args.trace
+                ),
                 encoding="utf-8",
             )
             res = held_out([str(path)], args.maps)

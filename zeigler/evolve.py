@@ -34,7 +34,7 @@ from zeigler.master import MasterRule, MasterRuleSet, rule_set_from_json, rule_s
 from zeigler.operators import generate_rules, rule_key
 from zeigler.population import initial_population
 from zeigler.rundir import Fragment, canonical
-from zeigler.selection import select, select_incumbent
+from zeigler.selection import select
 from zeigler.task import EvalRequest, Evaluation, Task, evaluate_requests
 from zeigler.weeding import weed
 
@@ -285,10 +285,8 @@ class Zeigler:
         next_mode: Mode = "experimental" if mode == "best" else "best"
         m = min(len(self.best.rules), cfg.problem_space_size, len(self.master))
         ratings = {e.rule_id: e.rating for e in self.master}
-        if next_mode == "best" and cfg.best_mode == "incumbent":
-            selected = select_incumbent(ratings, self.best_rule_ids(), m, self.rng)
-        else:
-            selected = select(next_mode, ratings, m, cfg.p_best, cfg.p_random, self.rng)
+        incumbent = self.best_rule_ids() if cfg.best_mode == "incumbent" else None
+        selected = select(next_mode, ratings, m, cfg.p_best, cfg.p_random, self.rng, incumbent)
         strengths = normalised_strengths(self._strength_values())
         if cfg.strength_from == "incumbent":
             strengths = self._incumbent_strengths(strengths)

@@ -361,13 +361,14 @@ def _acting_indices(
 ) -> list[tuple[int, ...]]:
     """Per state, the index of the rule each representative fires there (-1: none).
 
-    :func:`acting_rules` over all states at once when they share one sensor list (as a
+    :func:`acting_rules` over all states at once when they read the same sensors (as a
     collector's states do), else :func:`firing_index` state by state; the same answer.
     """
     if not states:
         return []
     sensors = tuple(states[0])
-    if any(tuple(s) != sensors for s in states):
+    names = set(sensors)
+    if any(s.keys() != names for s in states):
         return [
             tuple(-1 if (i := firing_index(r.rules, s)) is None else i for r in representatives)
             for s in states

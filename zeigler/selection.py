@@ -128,9 +128,13 @@ def select(
     p_best: int,
     p_random: int,
     rng: np.random.Generator,
+    incumbent: Sequence[int] | None = None,
 ) -> tuple[int, ...]:
-    """Dispatch on ``mode`` ("best" | "experimental")."""
+    """Dispatch on ``mode`` ("best" | "experimental"); best mode searches around
+    ``incumbent`` (:func:`select_incumbent`) when it is given."""
     if mode == "best":
+        if incumbent is not None:
+            return select_incumbent(ratings, incumbent, m, rng)
         return select_best(ratings, m, p_best, rng)
     if mode == "experimental":
         return select_experimental(ratings, m, p_random, rng)

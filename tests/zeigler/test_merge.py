@@ -193,9 +193,13 @@ def test_merge_on_states_covers_each_case_with_provenance() -> None:
     rs = merged.rule_set()
     assert len(rs) == 4 and rs.rules[0].strength == pytest.approx(0.7)
     assert merged.provenance()[(eq.rule.conditions, eq.rule.actions)] == eq.sources
-    # states whose sensors come in another order take the state-by-state path: same set
+    # states whose sensors come in another order: the same set
     mixed = [dict(reversed(list(x.items()))) if k % 2 else x for k, x in enumerate(states)]
     assert merge_on_states([avoid, track], mixed) == merged
+    # a state that lacks a sensor takes the state-by-state path (a rule on it never fires)
+    lacking = [*states, {"asonar_4": 100, "o_s_2": 50}]
+    again = merge_on_states([avoid, track], lacking)
+    assert again.rules == merged.rules and again.states == (3, 1, 1, 1)
 
 
 def test_three_species_fold_left() -> None:

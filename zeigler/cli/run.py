@@ -139,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
     from robotsim.batch import run_episodes
     from robotsim.config import SimConfig, SimConfigError, obs_names
     from robotsim.controllers import RandomController, ReactiveController
+    from robotsim.tasks import Failure
     from zeigler.coevolve import JointController, held_out_seeds
     from zeigler.merge import Representative
     from zeigler.robot_schema import robot_schema
@@ -202,8 +203,6 @@ def run(args: argparse.Namespace) -> int:
             render_episode(res, args.render, episode=0, config=sim)
         except OSError as e:
             raise ZeiglerError(f"{args.render}: cannot write the picture: {e}") from None
-    from robotsim.tasks import Failure
-
     failures = {
         f.name.lower(): int(np.sum(res.failure == f)) for f in Failure if f is not Failure.NONE
     }
