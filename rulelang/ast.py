@@ -13,6 +13,8 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import TypeVar
 
 __all__ = [
     "Action",
@@ -31,9 +33,23 @@ __all__ = [
 _DIGITS = re.compile(r"(\d+)")
 
 
+@lru_cache(maxsize=4096)
 def natural_key(name: str) -> tuple[str | int, ...]:
-    """Sort key that orders ``asonar_2`` before ``asonar_10``."""
+    """Sort key that orders ``asonar_2`` before ``asonar_10`` (cached: every rule made
+    sorts its conditions by it, and a schema has few names)."""
     return tuple(int(p) if p.isdigit() else p for p in _DIGITS.split(name))
+
+
+_T = TypeVar("_T")
+
+
+def _restore(cls: type[_T], *values: object) -> _T:
+    """Unpickle a frozen AST value from its fields in order, as they were (already
+    normalised: ``__post_init__``'s sorting is not run again)."""
+    obj = object.__new__(cls)
+    for name, value in zip(cls.__slots__, values, strict=True):  # type: ignore[attr-defined]
+        object.__setattr__(obj, name, value)
+    return obj
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,6 +77,9 @@ class Condition:
 
     def matches(self, value: int) -> bool:
         return self.lo <= value <= self.hi
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (Condition, (self.sensor, self.lo, self.hi, self.span))
 
 
 def conjoin_conditions(
@@ -92,6 +111,9 @@ class Setting:
     value: int
     span: Span | None = field(default=None, compare=False, repr=False)
 
+    def __reduce__(self) -> tuple[object, ...]:
+        return (Setting, (self.variable, self.value, self.span))
+
 
 @dataclass(frozen=True, slots=True)
 class Action:
@@ -106,6 +128,9 @@ class Action:
 
     def as_dict(self) -> dict[str, int]:
         return {s.variable: s.value for s in self.settings}
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (_restore, (Action, self.settings, self.span))
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,6 +174,9 @@ class Rule:
 
     def with_strength(self, strength: float) -> Rule:
         return Rule(self.conditions, self.actions, strength, self.span)
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (_restore, (Rule, self.conditions, self.actions, self.strength, self.span))
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,12 +13,13 @@ batches of work and returns the results in batch order. Typical use::
 
 API:
 
-- :func:`make_executor` ``(workers=1, scheduler=None, *, connect_timeout=5.0) -> WorkerPool``:
-  ``workers == 1`` and no scheduler: serial, in this process; ``workers > 1``: that many
-  local processes; ``scheduler="local"``: a dask ``LocalCluster`` (``workers`` processes, 2
-  when ``workers`` is 1) started here and stopped on exit; ``scheduler="tcp://HOST:PORT"``:
-  an existing dask cluster (``workers`` is then ignored). An unreachable scheduler, a bad
-  address or a missing dask install is a :class:`ZeiglerError` raised at once.
+- :func:`make_executor` ``(workers=1, scheduler=None, *, connect_timeout=5.0,
+  preload=()) -> WorkerPool``: ``workers == 1`` and no scheduler: serial, in this process;
+  ``workers > 1``: that many local processes; ``scheduler="local"``: a dask
+  ``LocalCluster`` (``workers`` processes, 2 when ``workers`` is 1) started here and stopped
+  on exit; ``scheduler="tcp://HOST:PORT"``: an existing dask cluster (``workers`` is then
+  ignored). An unreachable scheduler, a bad address or a missing dask install is a
+  :class:`ZeiglerError` raised at once.
 - :class:`WorkerPool`: a ``concurrent.futures.Executor`` and context manager. Use
   :meth:`WorkerPool.map_batches`; ``submit`` also works. ``executor`` is the pool underneath,
   :meth:`WorkerPool.restart` replaces it (done for you after a worker dies).
@@ -28,6 +29,8 @@ API:
   ``ZeiglerError``. Exceptions raised by ``fn`` itself propagate unchanged and are not
   retried. Works with a :class:`WorkerPool` (which can rebuild a broken process pool) or
   any other ``Executor``.
+- :func:`prepare_workers` ``(preload)``: start the local workers' fork server early, so it
+  imports ``preload`` (a warm-up module) while the caller sets its run up.
 - :func:`batch_ranges` ``(n_items, batch_size) -> list[range]``: batch boundaries that
   depend only on the number of items, never on the workers.
 
@@ -73,6 +76,7 @@ __all__ = [
     "batch_ranges",
     "make_executor",
     "map_batches",
+    "prepare_workers",
 ]
 
 T = TypeVar("T")
@@ -152,7 +156,7 @@ def _limit_worker_threads() -> None:
         os.environ[name] = "1"
 
 
-def _process_context() -> multiprocessing.context.BaseContext:
+def _process_context(preload: Sequence[str] = ()) -> multiprocessing.context.BaseContext:
     """The start method for local workers: ``forkserver`` where available, else ``spawn``.
 
     ``fork`` is never used: the parent may hold threads (dask's event loop, BLAS pools, the
@@ -161,12 +165,19 @@ def _process_context() -> multiprocessing.context.BaseContext:
     fast (cheap restarts after a worker dies). It is started with the thread-limit
     variables set, so that a numpy imported by its preloaded ``__main__`` is already
     single-threaded; the pool initializer sets them again for modules imported later.
+
+    ``preload`` names modules the server imports too, before it forks any worker (a module
+    that warms a process up, e.g. ``zeigler._preload``); the server starts them while this
+    process goes on, and every worker forked from it has them. It only applies when this
+    call starts the server (the server is one per process and lives until the end).
     """
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     saved = {name: os.environ.get(name) for name in THREAD_LIMIT_VARS}
     os.environ.update(dict.fromkeys(THREAD_LIMIT_VARS, "1"))
     try:
+        if preload:
+            multiprocessing.set_forkserver_preload(["__main__", *preload])
         multiprocessing.forkserver.ensure_running()  # no-op when already running
     finally:
         for name, value in saved.items():
@@ -175,6 +186,18 @@ def _process_context() -> multiprocessing.context.BaseContext:
             else:
                 os.environ[name] = value
     return multiprocessing.get_context("forkserver")
+
+
+def prepare_workers(preload: Sequence[str]) -> None:
+    """Start the fork server of local workers now, with ``preload``, ahead of
+    :func:`make_executor` (which then finds it running).
+
+    The server imports the preload modules while the caller goes on with its own start-up
+    (reading files, building the first populations), so the workers forked later start
+    warm. Without ``forkserver`` (e.g. on Windows) this does nothing.
+    """
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        _process_context(preload)
 
 
 def _import_distributed() -> Any:
@@ -212,7 +235,12 @@ class WorkerPool(Executor):
     """
 
     def __init__(
-        self, workers: int = 1, scheduler: str | None = None, *, connect_timeout: float = 5.0
+        self,
+        workers: int = 1,
+        scheduler: str | None = None,
+        *,
+        connect_timeout: float = 5.0,
+        preload: Sequence[str] = (),
     ) -> None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ZeiglerError(f"number of workers must be an integer >= 1, got {workers!r}")
@@ -228,7 +256,7 @@ class WorkerPool(Executor):
             self.kind = "serial" if workers == 1 else "processes"
             self.n_workers = workers
             if self.kind == "processes":
-                self._mp_context = _process_context()
+                self._mp_context = _process_context(preload)
         else:
             self._start_dask(workers, scheduler, connect_timeout)
         self._executor = self._new_executor()
@@ -378,7 +406,11 @@ def _check_address(scheduler: str) -> str:
 
 
 def make_executor(
-    workers: int = 1, scheduler: str | None = None, *, connect_timeout: float = 5.0
+    workers: int = 1,
+    scheduler: str | None = None,
+    *,
+    connect_timeout: float = 5.0,
+    preload: Sequence[str] = (),
 ) -> WorkerPool:
     """The executor of a run (issue 7), to be used as a context manager.
 
@@ -390,12 +422,15 @@ def make_executor(
             worker processes, stopped when the context exits) or the address of an existing
             dask scheduler, e.g. ``"tcp://10.0.0.5:8786"``.
         connect_timeout: seconds to wait for a scheduler to answer, and for it to have a worker.
+        preload: modules local worker processes import before their first task (the fork
+            server's preload, :func:`_process_context`): a warm-up that would otherwise
+            delay every worker's first job.
 
     Raises:
         ZeiglerError: bad ``workers``, dask not installed, an invalid or unreachable scheduler
             address, or a scheduler without workers.
     """
-    return WorkerPool(workers, scheduler, connect_timeout=connect_timeout)
+    return WorkerPool(workers, scheduler, connect_timeout=connect_timeout, preload=preload)
 
 
 # ---------------------------------------------------------------------------- map

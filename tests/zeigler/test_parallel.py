@@ -366,3 +366,45 @@ def test_missing_dask_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(builtins, "__import__", no_distributed)
     with pytest.raises(ZeiglerError, match=r"install zeigler\[dask\]"):
         make_executor(scheduler="local")
+
+
+_PRELOAD_SCRIPT = """
+import sys
+from zeigler.parallel import make_executor, prepare_workers
+
+def loaded(names):
+    return [name in sys.modules for name in names]
+
+def main():
+    names = ["zeigler._preload", "robotsim.batch"]
+    prepare_workers(("zeigler._preload",))   # the server starts warming up now
+    with make_executor(workers=2, preload=("zeigler._preload",)) as pool:
+        print(pool.map_batches(loaded, [names] * 2))
+    with make_executor(workers=2) as pool:  # the one fork server, warm for every pool
+        print(pool.map_batches(loaded, [names] * 2))
+    print(loaded(names))
+
+if __name__ == "__main__":
+    main()
+"""
+
+
+def test_workers_start_from_a_warm_fork_server(tmp_path: Path) -> None:
+    """The preload is imported by the fork server, so workers have it before any task;
+    the main process never imports it. (A fresh interpreter: the fork server is one per
+    process, and this test process may have started it already.)"""
+    import multiprocessing
+    import subprocess
+    import sys
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork server on this platform")
+    script = tmp_path / "preload_check.py"
+    script.write_text(_PRELOAD_SCRIPT, encoding="utf-8")
+    out = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True
+    )
+    warm = "[[True, True], [True, True]]"
+    first, second, here = out.stdout.splitlines()
+    assert first == second == warm
+    assert here.startswith("[False,")  # the preload is the workers' business

@@ -38,6 +38,8 @@ CURVES_EVERY_S = 30.0
 #: the rule files are rewritten when a best-so-far set changed, every RULES_EVERY
 #: generations, and at the end (the checkpoint, written every generation, has it all)
 RULES_EVERY = 10
+#: modules local worker processes load before their first job (zeigler.parallel preload)
+WORKER_PRELOAD = ("zeigler._preload",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -338,11 +340,13 @@ def run(args: argparse.Namespace) -> int:
         history_lines,
     )
     from zeigler.display import make_display
-    from zeigler.parallel import make_executor
+    from zeigler.parallel import make_executor, prepare_workers
     from zeigler.robot_task import RobotTask
     from zeigler.rundir import RunDirectory
     from zeigler.species import COLLABORATION
 
+    if args.workers > 1 and args.scheduler is None:
+        prepare_workers(WORKER_PRELOAD)  # warm workers while the run is set up
     r = _resumed_run(args) if args.resume else _new_run(args)
     rd = r.rd
     lines: list[dict[str, Any]] = []
@@ -359,7 +363,7 @@ def run(args: argparse.Namespace) -> int:
     task_names = {s.task for s in r.species} | ({"combined"} if len(r.species) > 1 else set())
     stop = _Stop()
     curves = _Curves(lambda: rd.path)
-    with make_executor(args.workers, args.scheduler) as pool:
+    with make_executor(args.workers, args.scheduler, preload=WORKER_PRELOAD) as pool:
         executor = None if pool.kind == "serial" else pool
         tasks = {t: RobotTask(t, r.sim, executor=executor) for t in sorted(task_names)}
         collector = RobotStateCollector(r.sim, executor=executor) if len(r.species) > 1 else None
