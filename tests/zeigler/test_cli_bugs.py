@@ -255,3 +255,14 @@ def test_top_level_help_lists_every_command(capsys: pytest.CaptureFixture[str]) 
     assert e.value.code == 0
     out = capsys.readouterr().out
     assert "95% interval" in out and "evolve" in out
+
+
+def test_command_help_shows_a_percent_once(capsys: pytest.CaptureFixture[str]) -> None:
+    """`zeigler run --help` printed "95%%": the description is not %-formatted."""
+    from zeigler.cli import main as cli_main
+
+    with pytest.raises(SystemExit) as e:
+        cli_main(["run", "--help"])
+    assert e.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "95% interval" in out and "%%" not in out

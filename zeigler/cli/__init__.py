@@ -49,8 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name, modname in COMMANDS.items():
         mod = importlib.import_module(modname)
-        text = mod.HELP.replace("%", "%%")  # argparse %-formats help texts
-        p = sub.add_parser(name, help=text, description=text)
+        # argparse %-formats a command's help (the list in `zeigler --help`), but not
+        # its description (the head of `zeigler COMMAND --help`)
+        p = sub.add_parser(name, help=mod.HELP.replace("%", "%%"), description=mod.HELP)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
