@@ -9,8 +9,11 @@ generations, MAX_STEP 100, the default number of problems. This script
 
 1. runs the **short version** through the real command line, ``zeigler evolve ...
    --generations 30 --out <temp dir>``, serially and with ``--workers 2``, alternately
-   twice each in the same run (the best of each is kept: the machine is shared), and
-   checks that both give the same rule files: ``speedup_workers2``;
+   three times each in the same run (``--repeats``; the best of each is kept: the machine
+   is shared), and checks that all give the same rule files: ``speedup_workers2``; and
+   the same ratio for the generations alone (their ``wall_s`` in ``history.jsonl``,
+   generation 2 on: no start-up, first jobs or final picture):
+   ``speedup_workers2_generations``;
 2. runs the **full experiment** the same way, ``--generations 800``, serially:
    ``full_run_s`` (wall), its CPU seconds and peak memory (``peak_rss_mb``: the run's
    own ``wait4`` rusage and the sum over its process tree sampled from ``/proc``),
@@ -383,6 +386,12 @@ def along_the_run(run: dict[str, Any], buckets: int = 8) -> list[dict[str, Any]]
     return out
 
 
+def _generations_ratio(runs: dict[int, list[dict[str, Any]]]) -> float:
+    """Serial over --workers 2 time of the generations alone (generation 2 on), best runs."""
+    best = [min(sum(r["history_wall_s"][1:]) for r in runs[w]) for w in (1, 2)]
+    return best[0] / best[1] if best[1] > 0 else float("nan")
+
+
 def _public(run: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in run.items() if k not in ("rule_files", "history_wall_s")}
 
@@ -406,7 +415,10 @@ def _print_table(res: dict[str, Any]) -> None:
             f"(process tree {run['peak_rss_tree_mb']:.0f} MB)"
         )
     same = "identical" if res["workers_same_results"] else "DIFFERENT"
-    print(f"  speedup --workers 2: {res['speedup_workers2']:.2f} (rule files {same})")
+    print(
+        f"  speedup --workers 2: {res['speedup_workers2']:.2f} (rule files {same}); "
+        f"the generations alone: {res['speedup_workers2_generations']:.2f}"
+    )
     full = res.get("full")
     if full is not None:
         print(
@@ -471,6 +483,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--full", type=int, default=FULL_GENERATIONS, help="full experiment's generations (800)"
     )
+    p.add_argument("--repeats", type=int, default=3, help="serial / --workers 2 alternations (3)")
     p.add_argument("--no-full", action="store_true", help="skip the full experiment")
     p.add_argument("--points", action="store_true", help="also measure the cost table's points")
     p.add_argument("--point-generations", type=int, default=8, help="generations per point (8)")
@@ -484,9 +497,9 @@ def main(argv: list[str] | None = None) -> int:
     default = ZeiglerConfig()
     problems = default.problems
     ref = reference(problems, 5)
-    # Alternate serial and --workers 2 twice; keep the best of each (a shared machine).
+    # Alternate serial and --workers 2; keep the best of each (a shared machine).
     runs = {1: [], 2: []}  # type: dict[int, list[dict[str, Any]]]
-    for _ in range(1 if args.quick else 2):
+    for _ in range(1 if args.quick else max(1, args.repeats)):
         for w in (1, 2):
             runs[w].append(cli_run(args.short, w))
     short = [min(runs[w], key=lambda r: r["wall_s"]) for w in (1, 2)]
@@ -496,6 +509,7 @@ def main(argv: list[str] | None = None) -> int:
         "full_run_extrapolated": False,
         "peak_rss_mb": 0.0,
         "speedup_workers2": short[0]["wall_s"] / short[1]["wall_s"],
+        "speedup_workers2_generations": _generations_ratio(runs),
         "workers_same_results": same,
         "short_generations": args.short,
         "experiment": {
