@@ -117,11 +117,8 @@ def main(argv: list[str] | None = None) -> int:
             res = held_out([str(path)], args.maps)
             runs.append({"seed": seed, "success_rate": res["success_rate"]})
     reactive = held_out(["--baseline", "reactive"], args.maps)["success_rate"]
-    # the seed files acting jointly, the fitter on the combined task first (as merged)
-    jointly = max(
-        held_out([str(f) for f in order], args.maps)["success_rate"]
-        for order in (seed_files, seed_files[::-1])
-    )
+    # the seed files acting jointly, merged as a run merges them (the fitter decides)
+    jointly = held_out([str(f) for f in seed_files], args.maps)["success_rate"]
     mean = sum(r["success_rate"] for r in runs) / len(runs)
     out = {
         "config": changes,

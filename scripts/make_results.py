@@ -10,9 +10,9 @@ Everything goes through the command line (``python -m zeigler evolve|run``, and
    its process tree sampled every ``SAMPLE_S`` seconds).
 2. ``zeigler run … --task combined --json`` on ``--maps`` held-out maps (SPEC D10) at
    the simulator's default density and at every ``--densities``: the seed files jointly
-   (both orders: a contradiction goes to the file given first), each evolved species
-   alone, the collaboration, a random rule set of the collaboration's size, and the
-   reactive and random baselines.
+   (merged as ``zeigler evolve`` merges: the fitter on the combined task decides
+   contradictions), each evolved species alone, the collaboration, a random rule set of
+   the collaboration's size, and the reactive and random baselines.
 3. Learning curves from each run's ``history.jsonl`` (pictures under docs/results/).
 4. ``bench/avoid_learning.py --json`` for the issue-5 section (``--skip-avoid`` keeps
    the previous section's text).
@@ -525,10 +525,8 @@ def measure(s: Settings, runs_root: Path, reuse: bool, command: str) -> dict[str
         Row("reactive", "reactive baseline", "reactive", None, None, ("--baseline", "reactive")),
         Row("random-baseline", "random baseline", "random-baseline", None, None,
             ("--baseline", "random")),
-        Row("seeds-avoider-first", "seed files jointly, avoider first", "seed-files", None,
+        Row("seeds", "seed files jointly", "seed-files", None,
             sum(count_rules(ROOT / f) for f in SEED_FILES), SEED_FILES),
-        Row("seeds-tracker-first", "seed files jointly, tracker first", "seed-files", None,
-            sum(count_rules(ROOT / f) for f in SEED_FILES), tuple(reversed(SEED_FILES))),
     ]  # fmt: skip
     for r in runs:
         run_dir = Path(r["dir"])
@@ -656,11 +654,6 @@ class Results:
         r = self.run(name)
         return f"seed {r['seed']}, {r['generations']} gen."
 
-    def best_seed_files(self, density: str | None = None) -> str:
-        return max(
-            ("seeds-avoider-first", "seeds-tracker-first"), key=lambda k: self.rate(k, density)
-        )
-
     def keys(self, kind: str, runs: Sequence[Mapping[str, Any]]) -> list[str]:
         names = {r["name"] for r in runs}
         return [row.key for row in self.rows if row.kind == kind and row.run in names]
@@ -721,8 +714,10 @@ def section_heldout(res: Results) -> str:
         f"simulator's default obstacle density {d0:g}. Success: MAX_STEP steps without a "
         "collision and without losing the object, ending far enough from the start (SPEC §4, "
         "D9); the interval is the 95% Wilson interval `zeigler run` prints; "
-        "payoff is the SPEC §4 payoff (0..1). Several rule files run jointly, a "
-        "contradiction going to the file given first. The random rule sets are "
+        "payoff is the SPEC §4 payoff (0..1). Several rule files run jointly, merged as "
+        "`zeigler evolve` merges: a contradiction goes to the fitter file on the combined task "
+        "(`zeigler run` measures it on 50 maps apart from the held-out ones). The random rule "
+        "sets are "
         "`zeigler.population.random_rule`'s (as in a first population) over the seed files' "
         "variables, as many as the collaboration has rules, one set per run.",
         "",
@@ -831,9 +826,7 @@ def section_says(res: Results) -> str:
     """'What the numbers say': every sentence computed from the numbers."""
     s = res.data["settings"]
     react = res.rate("reactive")
-    best_sf = res.best_seed_files()
-    sf = res.rate(best_sf)
-    sf_label = next(r.label for r in res.rows if r.key == best_sf)
+    sf = res.rate("seeds")
     out = ["### What the numbers say", ""]
     runs = res.default_runs
     if runs:
@@ -854,7 +847,7 @@ def section_says(res: Results) -> str:
         rates = [res.rate(k) for k in ckeys]
         beat = [r["seed"] for r, k in zip(runs, ckeys, strict=True) if res.rate(k) > sf]
         text = (
-            f"- The seed files score {pct(sf)} at best ({sf_label}). The collaboration beats that "
+            f"- The seed files score {pct(sf)} jointly. The collaboration beats that "
             f"in {len(beat)} of {len(runs)} run{'s' if len(runs) != 1 else ''}"
             + (
                 f" (run seed{'s' if len(beat) != 1 else ''} {', '.join(map(str, beat))})"
@@ -1457,6 +1450,17 @@ def settings_from(args: argparse.Namespace) -> Settings:
     )
 
 
+def previous_avoid_data(path: Path) -> Any:
+    """The avoid-learning data of an earlier results.json (its ``avoid``, or what it kept
+    itself), with the date it was measured; None when there is none."""
+    if not path.is_file():
+        return None
+    old = json.loads(path.read_text(encoding="utf-8"))
+    if old.get("avoid"):
+        return {"measured": old.get("date"), "data": old["avoid"]}
+    return old.get("avoid_kept")
+
+
 def command_line(argv: Sequence[str]) -> str:
     return shlex.join([".venv/bin/python", "scripts/make_results.py", *argv])
 
@@ -1479,6 +1483,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             runs = Path(args.runs) if args.runs else ROOT / "runs" / f"results-{stamp}"
             data = measure(s, runs.resolve(), args.reuse, command_line(argv))
         text = render(data, out, pictures, previous)
+        if not data.get("avoid") and previous:
+            # the kept section's numbers stay in results.json too (not silently dropped)
+            data["avoid_kept"] = previous_avoid_data(pictures / "results.json")
         write_atomic(pictures / "results.json", json.dumps(data, indent=1, sort_keys=True) + "\n")
         write_atomic(out, text)
     except ZeiglerError as e:

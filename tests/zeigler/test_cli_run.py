@@ -70,6 +70,24 @@ def test_several_files_run_as_a_collaboration_on_the_combined_task(
     assert d["task"] == "combined" and "+" in str(d["controller"])
 
 
+def test_several_files_merge_as_evolve_does_whatever_their_order(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The fitter file on the combined task decides contradictions (SPEC §6), measured
+    on maps apart from the held-out ones, so the order of the files does not matter
+    (it used to: the file given first decided, and avoid + track scored 0%)."""
+    a = run_json(capsys, *SEEDS, "--maps", "40")
+    b = run_json(capsys, *SEEDS[::-1], "--maps", "40")
+    fit = a["merge_fitness"]
+    assert isinstance(fit, dict) and fit == b["merge_fitness"]
+    assert fit[SEEDS[1]] > fit[SEEDS[0]]  # the tracker is the fitter on the combined task
+    for k in ("success_rate", "mean_payoff", "failures"):
+        assert a[k] == b[k]
+    assert a["success_rate"] > 0.2  # type: ignore[operator]
+    assert main(["run", *SEEDS, "--maps", "5"]) == 0
+    assert f"merged: contradictions go to {SEEDS[1]}" in capsys.readouterr().out
+
+
 def test_failures_are_counted_by_reason(capsys: pytest.CaptureFixture[str]) -> None:
     d = run_json(capsys, "--baseline", "random", "--task", "combined", "--maps", "20")
     failures = d["failures"]

@@ -113,6 +113,20 @@ def test_previous_avoid_section_by_markers_or_by_heading(mr: ModuleType) -> None
     assert mr.previous_avoid_section("# Results\n\nnothing\n") is None
 
 
+def test_kept_avoid_section_keeps_its_numbers_in_results_json(
+    mr: ModuleType, tmp_path: Path
+) -> None:
+    """--skip-avoid keeps the avoid section's text, and its data too (once it dropped it)."""
+    path = tmp_path / "results.json"
+    assert mr.previous_avoid_data(path) is None
+    measured = {"date": "2026-12-16", "avoid": {"runs": [1, 2]}}
+    path.write_text(json.dumps(measured), encoding="utf-8")
+    kept = mr.previous_avoid_data(path)
+    assert kept == {"measured": "2026-12-16", "data": {"runs": [1, 2]}}
+    path.write_text(json.dumps({"date": "later", "avoid": None, "avoid_kept": kept}))
+    assert mr.previous_avoid_data(path) == kept  # kept again, with its own date
+
+
 def test_evolve_run_reuses_only_finished_runs(mr: ModuleType, tmp_path: Path) -> None:
     (tmp_path / "seed1-g3").mkdir()
     with pytest.raises(mr.ResultsError, match="exists already"):

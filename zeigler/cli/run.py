@@ -5,7 +5,10 @@ Maps are drawn from ``zeigler.coevolve.held_out_seeds(seed, maps)``, a
 a training score. One rule file runs through the inference engine (R0 = the
 file itself, covering as in training); several rule files run together as a
 collaboration (``zeigler.coevolve.JointController``: at each step the merged
-action of the rules they fire; a contradiction goes to the file given first).
+action of the rules they fire), merged as ``zeigler evolve`` merges its species
+(SPEC §6): a contradiction goes to the fitter file, its fitness being its mean payoff
+alone on :data:`MERGE_FITNESS_MAPS` combined-task maps apart from the held-out ones
+(a tie: the file given first). So the order of the files does not matter.
 A run directory stands for its ``collaboration.rule`` (or its only species file).
 """
 
@@ -25,6 +28,8 @@ HELP = "run rule files (or a baseline) on held-out maps: success rate with a 95%
 
 DEFAULT_MAPS = 200
 DEFAULT_SEED = 1
+#: Maps each of several rule files runs alone on to measure its fitness in the merge.
+MERGE_FITNESS_MAPS = 50
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -133,6 +138,26 @@ class _TracedRules:
         return self.run.step(obs, active)
 
 
+def merge_fitness(rule_sets: list[RuleSet], sim: Any, seed: int) -> list[float]:
+    """Each rule set's fitness in a merge: its mean payoff alone on the combined task
+    (as ``zeigler evolve`` measures its representatives, ``CoevolutionConfig.fitness``).
+
+    The maps are ``SeedSequence(seed, spawn_key=(MERGE_KEY, 0))``'s children: merge
+    problems no run uses (its merges are those of generations 1 and on) and apart from
+    the held-out maps, so the choice of who decides is not made on the maps scored.
+    """
+    import numpy as np
+
+    from zeigler.coevolve import MERGE_KEY
+    from zeigler.robot_task import RobotTask
+    from zeigler.task import EvalRequest, evaluate_requests
+
+    seeds = tuple(np.random.SeedSequence(seed, spawn_key=(MERGE_KEY, 0)).spawn(MERGE_FITNESS_MAPS))
+    task = RobotTask("combined", sim)
+    evs = evaluate_requests([EvalRequest(task, rs.rules, rs.rules, seeds) for rs in rule_sets])
+    return [float(np.mean(ev.payoff)) for ev in evs]
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -183,9 +208,10 @@ def run(args: argparse.Namespace) -> int:
         controller = RuleController(rs.rules, rs.rules, schema, default_engine_config(task, sim))
         label = files[0][0]
     else:
+        fitness = merge_fitness([rs for _, rs in files], sim, args.seed)
         reps = [
-            Representative.from_rule_set(rs.header.species or Path(name).stem, rs, 0.0)
-            for name, rs in files
+            Representative.from_rule_set(rs.header.species or Path(name).stem, rs, fit)
+            for (name, rs), fit in zip(files, fitness, strict=True)
         ]
         controller = JointController(reps, obs_names(sim))
         label = " + ".join(name for name, _ in files)
@@ -206,6 +232,9 @@ def run(args: argparse.Namespace) -> int:
     failures = {
         f.name.lower(): int(np.sum(res.failure == f)) for f in Failure if f is not Failure.NONE
     }
+    merge: dict[str, float] | None = None
+    if len(files) > 1:
+        merge = {name: round(rep.fitness, 6) for (name, _), rep in zip(files, reps, strict=True)}
     out: dict[str, Any] = {
         "task": task,
         "maps": n,
@@ -218,6 +247,8 @@ def run(args: argparse.Namespace) -> int:
         "mean_payoff": mean_payoff,
         "failures": failures,
     }
+    if merge is not None:
+        out["merge_fitness"] = merge
     if args.json:
         print(json.dumps(out, sort_keys=True))
     else:
@@ -227,6 +258,13 @@ def run(args: argparse.Namespace) -> int:
             f"{sim.obstacle_density:g}): success {100 * rate:.1f}% "
             f"(95% CI {100 * lo:.1f}-{100 * hi:.1f}%), mean payoff {mean_payoff:.3f}"
         )
+        if merge is not None:
+            fitter = max(merge, key=lambda k: merge[k])  # the first of equals
+            figures = ", ".join(f"{k} {v:.3f}" for k, v in merge.items())
+            print(
+                f"  merged: contradictions go to {fitter} (mean payoff alone on "
+                f"{MERGE_FITNESS_MAPS} other combined maps: {figures})"
+            )
         if n > wins:
             why = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in failures.items() if v)
             print(f"  failed: {why} (of {n})")
