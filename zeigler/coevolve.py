@@ -92,7 +92,8 @@ HELD_OUT_KEY = 9
 #: ZeiglerConfig changes a coevolution makes for every instance (``zeigler evolve`` with two
 #: or more seed files; :func:`coevolution_zeigler_config`): best mode searches around the
 #: best-so-far set, which runs with the strengths it was accepted with. Held-out
-#: collaboration success over 24 run seeds, 41.1% against 37.6% with SPEC §5's best mode;
+#: collaboration success over 24 run seeds, 41.1% against 37.6% with SPEC §5's best mode
+#: (the fourth session's track seed; with the fifth's, 56.2% both, run seeds 1-8);
 #: one species alone keeps SPEC §5's (better from a weak seed; docs/fidelity.md,
 #: "Coevolution — the fourth session").
 COEVOLUTION_SEARCH: Mapping[str, str] = {"best_mode": "incumbent", "strength_from": "incumbent"}
