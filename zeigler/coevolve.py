@@ -119,7 +119,10 @@ class CoevolutionConfig:
 
     Attributes:
         merge_problems: combined-task episodes the representatives run together
-            to collect the states they are merged on.
+            to collect the states they are merged on (100: the merged set then acts
+            nearly as the representatives do together; held-out collaboration success
+            61.3% against 56.2% with 10, docs/fidelity.md "Coevolution — the fifth
+            session").
         feedback_weight: factor on the collaboration credit fed back to species rules.
         remerge: ``"on-change"`` (when a species' best-so-far changed) or ``"every"``
             generation.
@@ -143,7 +146,7 @@ class CoevolutionConfig:
             measurements in docs/fidelity.md, "Coevolution — the measurements").
     """
 
-    merge_problems: int = 10
+    merge_problems: int = 100
     feedback_weight: float = 1.0
     remerge: Remerge = "on-change"
     strengths: Strengths = "joint"
