@@ -68,6 +68,7 @@ if TYPE_CHECKING:
 __all__ = [
     "COEVOLUTION_SEARCH",
     "HELD_OUT_KEY",
+    "MERGE_KEY",
     "Coevolution",
     "CoevolutionConfig",
     "CoevolutionReport",
@@ -75,6 +76,7 @@ __all__ = [
     "MergeReport",
     "RobotStateCollector",
     "StateCollector",
+    "alone_fitness",
     "coevolution_zeigler_config",
     "fallback_rules",
     "held_out_seeds",
@@ -106,6 +108,17 @@ Fitness = Literal["combined", "own"]
 def coevolution_zeigler_config(base: ZeiglerConfig | None = None) -> ZeiglerConfig:
     """``base`` (default: the defaults) with :data:`COEVOLUTION_SEARCH` applied."""
     return (ZeiglerConfig() if base is None else base).replace(**COEVOLUTION_SEARCH)
+
+
+def alone_fitness(
+    task: Task, rule_sets: Sequence[Sequence[Rule]], seeds: Sequence[np.random.SeedSequence]
+) -> list[float]:
+    """Each rule set's fitness in a merge (``CoevolutionConfig.fitness="combined"``): its
+    mean payoff alone on ``seeds`` of ``task`` (R0 = the set itself), all in one batch."""
+    evs = evaluate_requests(
+        [EvalRequest(task, tuple(rs), tuple(rs), tuple(seeds)) for rs in rule_sets]
+    )
+    return [float(np.mean(ev.payoff)) for ev in evs]
 
 
 def held_out_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
@@ -520,14 +533,8 @@ class Coevolution:
             self.coevo.merge_problems
         )
         if self.coevo.fitness == "combined":
-            combined = self.tasks["combined"]
-            evs = evaluate_requests(
-                [EvalRequest(combined, tuple(r.rules), tuple(r.rules), tuple(seeds)) for r in reps]
-            )
-            reps = [
-                dataclasses.replace(r, fitness=float(np.mean(ev.payoff)))
-                for r, ev in zip(reps, evs, strict=True)
-            ]
+            fits = alone_fitness(self.tasks["combined"], [r.rules for r in reps], seeds)
+            reps = [dataclasses.replace(r, fitness=f) for r, f in zip(reps, fits, strict=True)]
         states = self.collector.collect(reps, seeds)
         merged = merge_on_states(reps, states)
         if not merged.rules:

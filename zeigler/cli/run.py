@@ -139,8 +139,8 @@ class _TracedRules:
 
 
 def merge_fitness(rule_sets: list[RuleSet], sim: Any, seed: int) -> list[float]:
-    """Each rule set's fitness in a merge: its mean payoff alone on the combined task
-    (as ``zeigler evolve`` measures its representatives, ``CoevolutionConfig.fitness``).
+    """Each rule set's fitness in a merge, as ``zeigler evolve`` measures its
+    representatives (:func:`zeigler.coevolve.alone_fitness` on the combined task).
 
     The maps are ``SeedSequence(seed, spawn_key=(MERGE_KEY, 0))``'s children: merge
     problems no run uses (its merges are those of generations 1 and on) and apart from
@@ -148,14 +148,11 @@ def merge_fitness(rule_sets: list[RuleSet], sim: Any, seed: int) -> list[float]:
     """
     import numpy as np
 
-    from zeigler.coevolve import MERGE_KEY
+    from zeigler.coevolve import MERGE_KEY, alone_fitness
     from zeigler.robot_task import RobotTask
-    from zeigler.task import EvalRequest, evaluate_requests
 
-    seeds = tuple(np.random.SeedSequence(seed, spawn_key=(MERGE_KEY, 0)).spawn(MERGE_FITNESS_MAPS))
-    task = RobotTask("combined", sim)
-    evs = evaluate_requests([EvalRequest(task, rs.rules, rs.rules, seeds) for rs in rule_sets])
-    return [float(np.mean(ev.payoff)) for ev in evs]
+    seeds = np.random.SeedSequence(seed, spawn_key=(MERGE_KEY, 0)).spawn(MERGE_FITNESS_MAPS)
+    return alone_fitness(RobotTask("combined", sim), [rs.rules for rs in rule_sets], seeds)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -197,6 +194,7 @@ def run(args: argparse.Namespace) -> int:
     if args.trace and len(files) != 1:
         raise ZeiglerError("--trace shows the inference engine of one rule file")
     controller: Any
+    merge: dict[str, float] | None = None  # several files: each one's fitness in the merge
     if args.baseline == "reactive":
         controller, label = ReactiveController(sim), "reactive baseline"
     elif args.baseline == "random":
@@ -215,6 +213,7 @@ def run(args: argparse.Namespace) -> int:
         ]
         controller = JointController(reps, obs_names(sim))
         label = " + ".join(name for name, _ in files)
+        merge = {name: round(fit, 6) for (name, _), fit in zip(files, fitness, strict=True)}
     seeds = held_out_seeds(args.seed, args.maps)
     res = run_episodes(task, controller, seeds, sim, record=args.render is not None)
     n = int(res.success.size)
@@ -232,9 +231,6 @@ def run(args: argparse.Namespace) -> int:
     failures = {
         f.name.lower(): int(np.sum(res.failure == f)) for f in Failure if f is not Failure.NONE
     }
-    merge: dict[str, float] | None = None
-    if len(files) > 1:
-        merge = {name: round(rep.fitness, 6) for (name, _), rep in zip(files, reps, strict=True)}
     out: dict[str, Any] = {
         "task": task,
         "maps": n,
