@@ -5,7 +5,7 @@ Usage::
     .venv/bin/python bench/coevolution_variant.py --seeds 1 2 3 4 5 6 7 8 \\
         [--config '{"initial_space": "seed"}'] [--coevolution '{"remerge": "every"}'] \\
         [--seed-files rules/avoid.rule rules/track.rule] [--generations 100] [--maps 200] \\
-        [--json] [--trace]
+        [--json] [--trace] [--keep DIR]
 
 For each run seed: ``Coevolution`` as ``zeigler evolve rules/avoid.rule rules/track.rule``
 builds it (every instance with ``coevolution_zeigler_config()`` and the changed
@@ -97,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--generations", type=int, default=100)
     p.add_argument("--maps", type=int, default=200)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--keep", type=Path, help="also write each collaboration-SEED.rule here")
     p.add_argument(
         "--trace", action="store_true", help="per generation: mode, CR, best-so-far (* accepted)"
     )
@@ -114,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
                 ),
                 encoding="utf-8",
             )
+            if args.keep:
+                args.keep.mkdir(parents=True, exist_ok=True)
+                (args.keep / path.name).write_text(path.read_text(encoding="utf-8"), "utf-8")
             res = held_out([str(path)], args.maps)
             runs.append({"seed": seed, "success_rate": res["success_rate"]})
     reactive = held_out(["--baseline", "reactive"], args.maps)["success_rate"]

@@ -157,6 +157,11 @@ class CoevolutionConfig:
             of a representative; with the species' M its own selection keeps a
             third of it and its best-so-far stalls after the first merges (held-out
             measurements in docs/fidelity.md, "Coevolution — the measurements").
+        collaboration_accept_z: the collaboration's ``ZeiglerConfig.accept_z``: a new
+            collaboration set replaces the best-so-far only when its paired re-test
+            gain is this many standard errors (2: held-out success over run seeds 1–8
+            73.8% against 72.8% with 0 and no run below 72%, docs/fidelity.md
+            "Coevolution — the sixth session").
     """
 
     merge_problems: int = 100
@@ -166,6 +171,7 @@ class CoevolutionConfig:
     reseed: bool = True
     fitness: Fitness = "combined"
     collaboration_scale: float = 3.0
+    collaboration_accept_z: float = 2.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.merge_problems, int) or self.merge_problems < 1:
@@ -183,6 +189,9 @@ class CoevolutionConfig:
         scale = self.collaboration_scale
         if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
             raise ZeiglerError(f"collaboration_scale must be > 0, not {scale!r}")
+        z = self.collaboration_accept_z
+        if isinstance(z, bool) or not isinstance(z, int | float) or not z >= 0:
+            raise ZeiglerError(f"collaboration_accept_z must be a number >= 0, not {z!r}")
         if not isinstance(self.reseed, bool):
             raise ZeiglerError(f"reseed must be true or false, not {self.reseed!r}")
 
@@ -195,7 +204,8 @@ class CoevolutionConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ZeiglerError("unknown coevolution option(s): " + ", ".join(unknown))
-        return cls(**dict(d))
+        # a run written before the acceptance test existed accepted any re-test gain
+        return cls(**{"collaboration_accept_z": 0.0, **dict(d)})
 
 
 class StateCollector(Protocol):
@@ -507,11 +517,12 @@ class Coevolution:
         }
 
     def collaboration_config(self) -> ZeiglerConfig:
-        """The collaboration's configuration: M, P, P_c scaled (``collaboration_scale``)."""
+        """The collaboration's configuration: M, P, P_c scaled (``collaboration_scale``),
+        and its acceptance test (``collaboration_accept_z``)."""
         scale = float(self.coevo.collaboration_scale)
+        c = self.config.replace(accept_z=float(self.coevo.collaboration_accept_z))
         if scale == 1.0:
-            return self.config
-        c = self.config
+            return c
         m = min(max(1, round(c.problem_space_size * scale)), c.max_population)
         return c.replace(
             problem_space_size=m,

@@ -41,6 +41,9 @@ class ZeiglerConfig:
         incubation: generations a new rule is spared from weeding (SPEC D6).
         problems: training problems per generation (|P|).
         retest_problems: fresh problems a candidate best-so-far is re-tested on (D10).
+        accept_z: a candidate replaces the best-so-far only if its paired re-test gain
+            exceeds this many standard errors of the per-problem differences (0: any
+            gain; D10, docs/fidelity.md "Coevolution — the sixth session").
         max_step: episode length the task is built with (MAX_STEP).
         new_rule_strength: a new rule starts at strength 0 or its parent's (D7).
         max_conditions: most conditions of a random first-population rule.
@@ -76,6 +79,7 @@ class ZeiglerConfig:
     incubation: int = 5
     problems: int = 60
     retest_problems: int = 100
+    accept_z: float = 0.0
     max_step: int = 100
     new_rule_strength: NewRuleStrength = "parent"
     max_conditions: int = 3
@@ -121,6 +125,9 @@ class ZeiglerConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise ZeiglerError(f"{name} must be a non-negative integer, not {value!r}")
+        z = self.accept_z
+        if isinstance(z, bool) or not isinstance(z, int | float) or not z >= 0:
+            raise ZeiglerError(f"accept_z must be a number >= 0, not {z!r}")
         for name in ("mutation", "and_combination"):
             value = getattr(self, name)
             if not isinstance(value, int | float) or not 0.0 <= float(value) <= 1.0:

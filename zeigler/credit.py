@@ -16,6 +16,7 @@ from rulelang.ast import Rule
 
 __all__ = [
     "complexities",
+    "paired_gain_significant",
     "problem_credit",
     "rule_credit",
     "rule_firings",
@@ -75,6 +76,19 @@ def rule_set_performance(credit_p: np.ndarray) -> float:
     if cp.size == 0:
         raise ValueError("no problems")
     return float(cp.mean())
+
+
+def paired_gain_significant(candidate: np.ndarray, incumbent: np.ndarray, z: float) -> bool:
+    """True when the mean of ``candidate - incumbent`` (C_p on the same problems) exceeds
+    ``z`` standard errors of those differences (one-sided paired z-test; ``z <= 0``
+    asks nothing). Identical results on every problem are no gain when ``z > 0``."""
+    if z <= 0:
+        return True
+    d = np.asarray(candidate, dtype=np.float64) - np.asarray(incumbent, dtype=np.float64)
+    if d.size < 2:
+        return bool(d.size and d.mean() > 0)
+    se = float(d.std(ddof=1)) / np.sqrt(d.size)
+    return bool(d.mean() > z * se) if se > 0 else bool(d.mean() > 0)
 
 
 def complexities(rules: Sequence[Rule]) -> np.ndarray:

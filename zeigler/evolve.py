@@ -24,6 +24,7 @@ from rulelang.errors import ZeiglerError
 from zeigler.config import ZeiglerConfig
 from zeigler.credit import (
     complexities,
+    paired_gain_significant,
     rule_credit,
     rule_firings,
     rule_set_performance,
@@ -274,9 +275,7 @@ class Zeigler:
         g, mode, cr, ev = pend.g, self._mode, pend.cr, pend.ev
         all_ids, all_rules = pend.all_ids, pend.all_rules
         # 3. best-so-far, re-tested on fresh problems (D10)
-        accepted, retest_cr = self._consider(
-            g, cr, all_ids, all_rules, [rule_set_performance(r.credit) for r in retests]
-        )
+        accepted, retest_cr = self._consider(g, cr, all_ids, all_rules, [r.credit for r in retests])
         # 4. weeding
         weeded: tuple[int, ...] = ()
         if g % cfg.weeding_period == 0:
@@ -365,13 +364,15 @@ class Zeigler:
         cr: float,
         ids: tuple[int, ...],
         rules: tuple[Rule, ...],
-        retest: Sequence[float],
+        retest: Sequence[np.ndarray],
     ) -> tuple[bool, float | None]:
         """Accept r_g as best-so-far if it beats it on training and then on a paired re-test
-        (``retest``: r_g's re-test CR, then the incumbent's, as :meth:`absorb` asked)."""
+        (``retest``: r_g's re-test credits C_p, then the incumbent's on the same problems,
+        as :meth:`absorb` asked). With ``accept_z`` > 0 the paired gain must also exceed
+        ``accept_z`` standard errors of the per-problem differences (D10)."""
         n = self.config.retest_problems
         if not self.history.entries:
-            first = retest[0] if n else cr
+            first = rule_set_performance(retest[0]) if n else cr
             self._accept(g, cr, first, ids, rules, n)
             return True, (first if n else None)
         if not cr > self.best_cr:
@@ -379,8 +380,9 @@ class Zeigler:
         if n == 0:
             self._accept(g, cr, cr, ids, rules, 0)
             return True, None
-        cand, incumbent = retest
-        if cand > incumbent:
+        cand_c, inc_c = (np.asarray(r, dtype=np.float64) for r in retest)
+        cand, incumbent = rule_set_performance(cand_c), rule_set_performance(inc_c)
+        if cand > incumbent and paired_gain_significant(cand_c, inc_c, self.config.accept_z):
             self._accept(g, cr, cand, ids, rules, n)
             return True, cand
         self._best_sum += incumbent * n

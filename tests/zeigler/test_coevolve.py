@@ -412,12 +412,30 @@ def test_the_collaboration_gets_a_scaled_problem_space() -> None:
     assert all(z.config == CONFIG for z in co.species.values())
     same, _ = make(collaboration_scale=1.0)
     same.step()
-    assert same.collaboration is not None and same.collaboration.config == CONFIG
+    assert same.collaboration is not None
+    assert same.collaboration.config == CONFIG.replace(accept_z=2.0)
     huge, _ = make(collaboration_scale=100.0)  # M is capped at the population
     assert huge.collaboration_config().problem_space_size == CONFIG.max_population
     for bad in (0, -1.0, True):
         with pytest.raises(ZeiglerError):
             CoevolutionConfig(collaboration_scale=bad)
+
+
+def test_only_the_collaboration_asks_for_a_significant_re_test_gain() -> None:
+    co, _ = make()
+    co.step()
+    assert co.collaboration is not None and co.collaboration.config.accept_z == 2.0
+    assert all(z.config.accept_z == 0.0 for z in co.species.values())
+    loose, _ = make(collaboration_accept_z=0.0)
+    assert loose.collaboration_config().accept_z == 0.0
+    # a run directory written before the option existed accepted any gain
+    old = CoevolutionConfig().to_json()
+    del old["collaboration_accept_z"]
+    assert CoevolutionConfig.from_json(old).collaboration_accept_z == 0.0
+    assert CoevolutionConfig.from_json(CoevolutionConfig().to_json()) == CoevolutionConfig()
+    for bad in (-1.0, True, "2"):
+        with pytest.raises(ZeiglerError):
+            CoevolutionConfig(collaboration_accept_z=bad)  # type: ignore[arg-type]
 
 
 def test_robot_state_collector_gives_the_same_states_through_workers() -> None:

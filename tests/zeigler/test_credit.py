@@ -8,6 +8,7 @@ import pytest
 from rulelang.ast import Action, Condition, Rule, Setting
 from zeigler.credit import (
     complexities,
+    paired_gain_significant,
     problem_credit,
     rule_credit,
     rule_firings,
@@ -85,3 +86,17 @@ def test_shapes_are_checked() -> None:
         rule_credit(np.array([1.0]), [1, 2], FIRINGS, TOTAL)
     with pytest.raises(ValueError):
         utilization(np.array([1, 2]), np.array([1, 2]))
+
+
+def test_paired_gain_needs_z_standard_errors() -> None:
+    inc = np.array([50.0, 100.0, 20.0, 100.0])
+    small = inc + np.array([1.0, -1.0, 2.0, 0.0])  # mean gain 0.5, SE ~0.65
+    assert paired_gain_significant(small, inc, 0.0)
+    assert not paired_gain_significant(small, inc, 1.0)
+    big = inc + np.array([10.0, 12.0, 9.0, 11.0])  # mean gain 10.5, SE ~0.65
+    assert paired_gain_significant(big, inc, 2.0)
+    # no difference at all is no gain once a margin is asked for
+    assert not paired_gain_significant(inc, inc, 1.0)
+    # a constant gain has no spread: any positive gain counts
+    assert paired_gain_significant(inc + 1.0, inc, 3.0)
+    assert not paired_gain_significant(inc - 1.0, inc, 3.0)

@@ -101,6 +101,21 @@ def test_no_lucky_picks_a_rule_independent_task_never_accepts_after_generation_1
     assert len(z.history) == 1
 
 
+def test_accept_z_keeps_a_set_whose_re_test_gain_is_within_noise() -> None:
+    loose = Zeigler("p", seed_set(), PursuitTask(), SMALL, np.random.SeedSequence(6))
+    strict = Zeigler(
+        "p", seed_set(), PursuitTask(), SMALL.replace(accept_z=1000.0), np.random.SeedSequence(6)
+    )
+    loose_reports = [loose.step() for _ in range(6)]
+    strict_reports = [strict.step() for _ in range(6)]
+    assert sum(r.accepted for r in loose_reports[1:]) > 0
+    # same search, but no re-test gain is a thousand standard errors
+    assert strict_reports[0].accepted and not any(r.accepted for r in strict_reports[1:])
+    for bad in (-0.5, True, "1"):
+        with pytest.raises(ZeiglerError):
+            SMALL.replace(accept_z=bad)
+
+
 def test_history_keeps_the_rules_with_the_strengths_they_ran_with() -> None:
     task = ConstantTask(cover=True)
     z = Zeigler("c", seed_set(), task, SMALL, np.random.SeedSequence(4))
