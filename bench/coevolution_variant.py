@@ -109,15 +109,13 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="coevolution-variant-") as tmp:
         for seed in args.seeds:
             path = Path(tmp) / f"collaboration-{seed}.rule"
-            path.write_text(
-                collaboration_text(
-                    seed, args.generations, changes, coevolution, seed_files, args.trace
-                ),
-                encoding="utf-8",
+            text = collaboration_text(
+                seed, args.generations, changes, coevolution, seed_files, args.trace
             )
+            path.write_text(text, encoding="utf-8")
             if args.keep:
                 args.keep.mkdir(parents=True, exist_ok=True)
-                (args.keep / path.name).write_text(path.read_text(encoding="utf-8"), "utf-8")
+                (args.keep / path.name).write_text(text, encoding="utf-8")
             res = held_out([str(path)], args.maps)
             runs.append({"seed": seed, "success_rate": res["success_rate"]})
     reactive = held_out(["--baseline", "reactive"], args.maps)["success_rate"]

@@ -47,7 +47,7 @@ import numpy as np
 from robotsim.streams import EpisodeStreams
 from rulelang.ast import Header, Rule, RuleSet
 from rulelang.errors import ZeiglerError
-from zeigler.config import ZeiglerConfig
+from zeigler.config import ZeiglerConfig, check_accept_z
 from zeigler.merge import (
     MergedRule,
     MergedSet,
@@ -189,9 +189,7 @@ class CoevolutionConfig:
         scale = self.collaboration_scale
         if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
             raise ZeiglerError(f"collaboration_scale must be > 0, not {scale!r}")
-        z = self.collaboration_accept_z
-        if isinstance(z, bool) or not isinstance(z, int | float) or not z >= 0:
-            raise ZeiglerError(f"collaboration_accept_z must be a number >= 0, not {z!r}")
+        check_accept_z("collaboration_accept_z", self.collaboration_accept_z)
         if not isinstance(self.reseed, bool):
             raise ZeiglerError(f"reseed must be true or false, not {self.reseed!r}")
 

@@ -8,13 +8,19 @@ from typing import Any, Literal
 
 from rulelang.errors import ZeiglerError
 
-__all__ = ["ZeiglerConfig"]
+__all__ = ["ZeiglerConfig", "check_accept_z"]
 
 Model = Literal["original", "modified"]
 NewRuleStrength = Literal["zero", "parent"]
 StrengthFrom = Literal["rating", "utility", "incumbent"]
 InitialSpace = Literal["random", "seed"]
 BestMode = Literal["rated", "incumbent"]
+
+
+def check_accept_z(name: str, z: object) -> None:
+    """A re-test margin in standard errors (D10) must be a number >= 0."""
+    if isinstance(z, bool) or not isinstance(z, int | float) or not z >= 0:
+        raise ZeiglerError(f"{name} must be a number >= 0, not {z!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,9 +131,7 @@ class ZeiglerConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise ZeiglerError(f"{name} must be a non-negative integer, not {value!r}")
-        z = self.accept_z
-        if isinstance(z, bool) or not isinstance(z, int | float) or not z >= 0:
-            raise ZeiglerError(f"accept_z must be a number >= 0, not {z!r}")
+        check_accept_z("accept_z", self.accept_z)
         for name in ("mutation", "and_combination"):
             value = getattr(self, name)
             if not isinstance(value, int | float) or not 0.0 <= float(value) <= 1.0:
