@@ -79,16 +79,15 @@ def rule_set_performance(credit_p: np.ndarray) -> float:
 
 
 def paired_gain_significant(candidate: np.ndarray, incumbent: np.ndarray, z: float) -> bool:
-    """True when the mean of ``candidate - incumbent`` (C_p on the same problems) exceeds
-    ``z`` standard errors of those differences (one-sided paired z-test; ``z <= 0``
-    asks nothing). Identical results on every problem are no gain when ``z > 0``."""
-    if z <= 0:
-        return True
-    d = np.asarray(candidate, dtype=np.float64) - np.asarray(incumbent, dtype=np.float64)
-    if d.size < 2:
-        return bool(d.size and d.mean() > 0)
-    se = float(d.std(ddof=1)) / np.sqrt(d.size)
-    return bool(d.mean() > z * se) if se > 0 else bool(d.mean() > 0)
+    """True when the candidate's CR gain over the incumbent (C_p on the same problems)
+    exceeds ``z`` standard errors of the per-problem differences (one-sided paired
+    z-test; with ``z <= 0``, or differences without spread, any gain counts)."""
+    c = np.asarray(candidate, dtype=np.float64)
+    i = np.asarray(incumbent, dtype=np.float64)
+    gain = rule_set_performance(c) - rule_set_performance(i)
+    d = c - i
+    se = float(d.std(ddof=1)) / np.sqrt(d.size) if d.size > 1 else 0.0
+    return bool(gain > max(z, 0.0) * se)
 
 
 def complexities(rules: Sequence[Rule]) -> np.ndarray:

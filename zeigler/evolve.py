@@ -380,9 +380,8 @@ class Zeigler:
         if n == 0:
             self._accept(g, cr, cr, ids, rules, 0)
             return True, None
-        cand_c, inc_c = (np.asarray(r, dtype=np.float64) for r in retest)
-        cand, incumbent = rule_set_performance(cand_c), rule_set_performance(inc_c)
-        if cand > incumbent and paired_gain_significant(cand_c, inc_c, self.config.accept_z):
+        cand, incumbent = (rule_set_performance(r) for r in retest)
+        if paired_gain_significant(retest[0], retest[1], self.config.accept_z):
             self._accept(g, cr, cand, ids, rules, n)
             return True, cand
         self._best_sum += incumbent * n
