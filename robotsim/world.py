@@ -3,13 +3,22 @@
 Everything random about an episode is drawn here from that episode's own seed, so an
 episode gives the same result in any batch. The batched simulator and the plain
 reference both start from a :class:`Scenarios` value; neither draws randomness itself.
+
+Worlds depend only on their seed and the configuration, so :func:`scenarios_for` keeps
+the recently drawn ones (:class:`WorldCache`): a learner that runs many rule sets on the
+same problems draws each world once. The cache keeps an episode's map, start and object
+path, and its noise stream's state, from which the noise is drawn again (the same
+numbers, a tenth of the memory).
 """
 
 from __future__ import annotations
 
 import math
+import os
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -17,8 +26,10 @@ from robotsim.config import SimConfig
 from robotsim.target import object_paths
 
 __all__ = [
+    "WORLD_CACHE",
     "Scenarios",
     "SeedLike",
+    "WorldCache",
     "controller_rng",
     "generate_scenarios",
     "scenarios_for",
@@ -86,22 +97,129 @@ def take(sc: Scenarios, rows: np.ndarray) -> Scenarios:
     )
 
 
-def scenarios_for(seeds: Sequence[SeedLike], config: SimConfig) -> Scenarios:
-    """:func:`generate_scenarios`, drawing each distinct seed once: a seed given twice
-    (the same ``SeedSequence`` object, or the same int) gets the same episode, so
-    e.g. a paired re-test of two rule sets on the same problems builds them once."""
-    first: dict[object, int] = {}
-    rows = np.empty(len(seeds), dtype=np.intp)
-    unique: list[SeedLike] = []
-    for i, s in enumerate(seeds):
-        key: object = ("int", int(s)) if isinstance(s, int | np.integer) else id(s)
-        k = first.get(key)
-        if k is None:
-            k = first[key] = len(unique)
-            unique.append(s)
-        rows[i] = k
-    sc = generate_scenarios(unique, config)
-    return sc if len(unique) == len(seeds) else take(sc, rows)
+def _seed_key(s: SeedLike) -> tuple[object, ...]:
+    """What a seed's episode depends on: its entropy, spawn key and pool size."""
+    ss = s if isinstance(s, np.random.SeedSequence) else np.random.SeedSequence(int(s))
+    return (ss.entropy, tuple(ss.spawn_key), ss.pool_size)
+
+
+@dataclass(frozen=True, slots=True)
+class _World:
+    """One cached episode: its static arrays and its noise stream before the draws."""
+
+    occupancy: np.ndarray
+    robot_start: np.ndarray
+    robot_heading: float
+    object_path: np.ndarray
+    object_heading: np.ndarray
+    noise_state: dict[str, Any]
+
+
+class WorldCache:
+    """The worlds of recently seen seeds, per configuration, least recently used out.
+
+    Args:
+        capacity: episodes kept (about 3 KB each); 0 keeps none.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 0:
+            raise ValueError("capacity must be >= 0")
+        self.capacity = capacity
+        self._worlds: OrderedDict[tuple[object, ...], _World] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def __len__(self) -> int:
+        return len(self._worlds)
+
+    def clear(self) -> None:
+        self._worlds.clear()
+
+    def get(self, key: tuple[object, ...]) -> _World | None:
+        w = self._worlds.get(key)
+        if w is not None:
+            self._worlds.move_to_end(key)
+        return w
+
+    def put(self, key: tuple[object, ...], world: _World) -> None:
+        if self.capacity == 0:
+            return
+        self._worlds[key] = world
+        self._worlds.move_to_end(key)
+        while len(self._worlds) > self.capacity:
+            self._worlds.popitem(last=False)
+
+
+def _cache_capacity() -> int:
+    raw = os.environ.get("ROBOTSIM_WORLD_CACHE", "")
+    try:
+        return max(0, int(raw)) if raw else 16384
+    except ValueError:
+        return 16384
+
+
+#: The process's world cache (``ROBOTSIM_WORLD_CACHE`` episodes, default 16384 ≈ 50 MB).
+WORLD_CACHE = WorldCache(_cache_capacity())
+
+
+def scenarios_for(
+    seeds: Sequence[SeedLike], config: SimConfig, cache: WorldCache | None = None
+) -> Scenarios:
+    """:func:`generate_scenarios`, each distinct seed drawn once and recently drawn seeds
+    taken from ``cache`` (default :data:`WORLD_CACHE`): the same arrays, bit for bit."""
+    cache = WORLD_CACHE if cache is None else cache
+    keys = [(config, *_seed_key(s)) for s in seed_sequences(seeds)]
+    worlds: dict[tuple[object, ...], _World] = {}
+    missing: dict[tuple[object, ...], SeedLike] = {}
+    for k, s in zip(keys, seeds, strict=True):
+        if k in worlds or k in missing:
+            continue
+        w = cache.get(k)
+        if w is None:
+            missing[k] = s
+        else:
+            worlds[k] = w
+    cache.hits += len(worlds)
+    cache.misses += len(missing)
+    if missing:
+        sc, states = _generate(list(missing.values()), config)
+        for i, k in enumerate(missing):
+            w = _World(
+                sc.occupancy[i],
+                sc.robot_start[i],
+                float(sc.robot_heading[i]),
+                sc.object_path[i],
+                sc.object_heading[i],
+                states[i],
+            )
+            worlds[k] = w
+            cache.put(k, w)
+    return _assemble([worlds[k] for k in keys], config)
+
+
+def _assemble(ws: Sequence[_World], config: SimConfig) -> Scenarios:
+    b = len(ws)
+    t1 = config.max_step + 1
+    n_s, n_o = config.no_of_sensors, config.no_of_object_sensors
+    normals = np.empty((b, t1, n_s + n_o))
+    uniforms = np.empty((b, t1, 3 * n_s + n_o))
+    bg = np.random.PCG64()
+    gen = np.random.Generator(bg)
+    for i, w in enumerate(ws):
+        bg.state = w.noise_state  # type: ignore[assignment]
+        gen.standard_normal(out=normals[i])
+        gen.random(out=uniforms[i])
+    rows, cols = config.grid_shape
+    return Scenarios(
+        occupancy=np.stack([w.occupancy for w in ws]) if b else np.zeros((0, rows, cols), bool),
+        robot_start=np.stack([w.robot_start for w in ws]) if b else np.zeros((0, 2)),
+        robot_heading=np.array([w.robot_heading for w in ws], dtype=np.float64),
+        object_path=np.stack([w.object_path for w in ws]) if b else np.zeros((0, t1, 2)),
+        object_heading=np.stack([w.object_heading for w in ws]) if b else np.zeros((0, t1)),
+        normals=normals,
+        uniforms=uniforms,
+    )
 
 
 def seed_sequences(seeds: Sequence[SeedLike]) -> list[np.random.SeedSequence]:
@@ -123,6 +241,13 @@ def generate_scenarios(seeds: Sequence[SeedLike], config: SimConfig) -> Scenario
     Each episode's SeedSequence spawns four independent streams (world, start, object,
     noise), so e.g. changing the noise settings does not change the map.
     """
+    return _generate(seeds, config)[0]
+
+
+def _generate(
+    seeds: Sequence[SeedLike], config: SimConfig
+) -> tuple[Scenarios, list[dict[str, Any]]]:
+    """:func:`generate_scenarios` and each episode's noise stream state before its draws."""
     seqs = seed_sequences(seeds)
     b = len(seqs)
     rows, cols = config.grid_shape
@@ -134,8 +259,10 @@ def generate_scenarios(seeds: Sequence[SeedLike], config: SimConfig) -> Scenario
     side_u = np.empty((b, config.max_step))
     normals = np.empty((b, t1, n_s + n_o))
     uniforms = np.empty((b, t1, 3 * n_s + n_o))
+    noise_states: list[dict[str, Any]] = []
     for i, ss in enumerate(seqs):
         world, start, obj, noise = (np.random.default_rng(s) for s in _children(ss, 4))
+        noise_states.append(dict(noise.bit_generator.state))
         # Drawn straight into the rows (the same stream as drawing and copying).
         world.random(out=grid_u[i])
         start.random(out=start_u[i])
@@ -168,7 +295,7 @@ def generate_scenarios(seeds: Sequence[SeedLike], config: SimConfig) -> Scenario
     occupancy &= ~clear
 
     path, heading = object_paths(occupancy, np.stack([ox, oy], axis=1), oh, turn_n, side_u, config)
-    return Scenarios(
+    sc = Scenarios(
         occupancy=occupancy,
         robot_start=np.stack([rx, ry], axis=1),
         robot_heading=rh,
@@ -177,6 +304,7 @@ def generate_scenarios(seeds: Sequence[SeedLike], config: SimConfig) -> Scenario
         normals=normals,
         uniforms=uniforms,
     )
+    return sc, noise_states
 
 
 def _children(ss: np.random.SeedSequence, n: int) -> list[np.random.SeedSequence]:

@@ -40,7 +40,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -48,6 +48,8 @@ from robotsim.streams import EpisodeStreams
 from rulelang.ast import Header, Rule, RuleSet
 from rulelang.errors import ZeiglerError
 from zeigler.config import ZeiglerConfig, check_accept_z
+from zeigler.history import RuleHistory
+from zeigler.master import MasterRuleSet
 from zeigler.merge import (
     MergedRule,
     MergedSet,
@@ -59,11 +61,12 @@ from zeigler.merge import (
     merge_on_states,
     rule_key,
 )
+from zeigler.report import GenerationReport
 from zeigler.species import COLLABORATION, SpeciesSpec, representative
-from zeigler.task import EvalRequest, Task, evaluate_requests
+from zeigler.task import EvalRequest, Evaluation, Task, evaluate_requests
 
 if TYPE_CHECKING:
-    from zeigler.evolve import GenerationReport, Zeigler
+    from zeigler.evolve import Zeigler
 
 __all__ = [
     "COEVOLUTION_SEARCH",
@@ -347,32 +350,78 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
-ZeiglerFactory = Callable[[str, RuleSet, Task, ZeiglerConfig, np.random.SeedSequence], "Zeigler"]
-ZeiglerLoader = Callable[[dict[str, Any], Task], "Zeigler"]
+@runtime_checkable
+class _Offerable(Protocol):
+    """A learner that races a whole offered rule set (:meth:`zeigler.racing.Racer.offer`)."""
+
+    master: MasterRuleSet
+
+    def offer(self, rules: Sequence[Rule], label: str = "merge") -> tuple[int, ...]: ...
 
 
-def _default_factory() -> tuple[ZeiglerFactory, ZeiglerLoader]:
+class Learner(Protocol):
+    """What the coordinator drives: one species' (or the collaboration's) learner,
+    :class:`zeigler.evolve.Zeigler` or :class:`zeigler.racing.Racer`."""
+
+    name: str
+    generation: int
+    master: MasterRuleSet
+    history: RuleHistory
+    best: RuleSet
+    best_cr: float
+
+    @property
+    def r0(self) -> tuple[Rule, ...]: ...
+
+    def ask(self) -> list[EvalRequest]: ...
+    def tell(self, evs: Sequence[Evaluation]) -> None: ...
+    def end_generation(self) -> GenerationReport: ...
+    def step(self) -> GenerationReport: ...
+    def feedback(self, rule_ids: Sequence[int], credit: Sequence[float]) -> None: ...
+    def best_rule_ids(self) -> tuple[int, ...]: ...
+    def state_dict(self, *, fragments: bool = False) -> dict[str, Any]: ...
+
+
+ZeiglerFactory = Callable[[str, RuleSet, Task, ZeiglerConfig, np.random.SeedSequence], Any]
+ZeiglerLoader = Callable[[dict[str, Any], Task], Any]
+
+
+def learner_factory(model: str) -> tuple[ZeiglerFactory, ZeiglerLoader]:
+    """The learner class of a model: :class:`zeigler.racing.Racer` for ``racing``,
+    :class:`zeigler.evolve.Zeigler` (the dissertation's loop) for the others; a saved
+    state is loaded by the class its format names."""
     from zeigler.evolve import Zeigler
+    from zeigler.racing import Racer
 
-    return Zeigler, Zeigler.from_state_dict
+    def load(d: dict[str, Any], task: Task) -> Learner:
+        from zeigler.racing import STATE_FORMAT as RACER
+
+        if isinstance(d, dict) and d.get("format") == RACER:
+            return Racer.from_state_dict(d, task)
+        return Zeigler.from_state_dict(d, task)
+
+    if model == "racing":
+        return Racer, load
+    return Zeigler, load
 
 
-def run_together(instances: Sequence[Zeigler]) -> list[GenerationReport]:
-    """One generation of each instance, their evaluations batched together (issue 7).
-
-    Every instance's training run is evaluated in one :func:`evaluate_requests`
-    call, then every re-test it asks for in a second; each instance then
-    concludes its generation in order. The result is that of running
-    ``z.step()`` for each in turn: every problem depends only on its seed.
-    """
-    evs = evaluate_requests([z.begin() for z in instances])
-    retests = [z.absorb(ev) for z, ev in zip(instances, evs, strict=True)]
-    flat = evaluate_requests([r for rt in retests for r in rt])
-    out, k = [], 0
-    for z, rt in zip(instances, retests, strict=True):
-        out.append(z.conclude(flat[k : k + len(rt)]))
-        k += len(rt)
-    return out
+def run_rounds(instances: Sequence[Learner]) -> None:
+    """Run the open generation's rounds of every instance, each round's requests of all
+    of them evaluated in one :func:`evaluate_requests` call (one batch, cut into equal
+    jobs for the workers). Every problem depends only on its seed, so the results are
+    those of running the instances one after the other."""
+    active = list(instances)
+    while active:
+        asks = [(z, z.ask()) for z in active]
+        asks = [(z, reqs) for z, reqs in asks if reqs]
+        if not asks:
+            return
+        flat = evaluate_requests([q for _, reqs in asks for q in reqs])
+        k = 0
+        for z, reqs in asks:
+            z.tell(flat[k : k + len(reqs)])
+            k += len(reqs)
+        active = [z for z, _ in asks]
 
 
 class Coevolution:
@@ -408,7 +457,7 @@ class Coevolution:
         self.coevo = coevo
         self.seed = int(seed)
         self.collector = collector
-        self._make, self._load = factory or _default_factory()
+        self._make, self._load = factory or learner_factory(config.model)
         if len(self.specs) > 1 and (collector is None or "combined" not in self.tasks):
             raise ZeiglerError("several species need a combined task and a state collector")
         self.species: dict[str, Zeigler] = {}
@@ -449,22 +498,14 @@ class Coevolution:
         collab = self.collaboration if self.collaboration_pending else None
         zs = ([collab] if collab is not None else []) + [self.species[n] for n in names]
         before = self._credit_snapshot()
-        evs = evaluate_requests([z.begin() for z in zs])
-        retests = [z.absorb(ev) for z, ev in zip(zs, evs, strict=True)]
-        flat = evaluate_requests([r for rt in retests for r in rt])
-        parts, k = [], 0
-        for rt in retests:
-            parts.append(flat[k : k + len(rt)])
-            k += len(rt)
+        run_rounds(zs)
         creport: GenerationReport | None = None
         fed = 0.0
         merge_before = self._last_merge
         if collab is not None:
-            creport = collab.conclude(parts.pop(0))
+            creport = collab.end_generation()
             fed = self._feedback(before)
-        reports = [
-            (n, self.species[n].conclude(part)) for n, part in zip(names, parts, strict=True)
-        ]
+        reports = [(n, self.species[n].end_generation()) for n in names]
         for name in names:  # the instances run in one phase: each gets its wall time
             wall[name] = time.perf_counter() - t0
         if creport is not None:
@@ -518,6 +559,10 @@ class Coevolution:
         """The collaboration's configuration: M, P, P_c scaled (``collaboration_scale``),
         and its acceptance test (``collaboration_accept_z``)."""
         scale = float(self.coevo.collaboration_scale)
+        if self.config.model == "racing":  # the race's budget is scaled
+            rc = self.config.racing
+            episodes = max(1, round(rc.episodes * scale))
+            return self.config.replace(racing=dataclasses.replace(rc, episodes=episodes))
         c = self.config.replace(accept_z=float(self.coevo.collaboration_accept_z))
         if scale == 1.0:
             return c
@@ -580,6 +625,8 @@ class Coevolution:
                 if srcs is not None:
                     self.provenance[e.rule_id] = srcs
             injected = len(merged.rules)
+        elif isinstance(self.collaboration, _Offerable):
+            injected = self._offer(self.collaboration, merged)
         else:
             collab = self.collaboration
             existing: dict[tuple[object, ...], int] = {}
@@ -606,6 +653,15 @@ class Coevolution:
         return MergeReport(
             len(merged.rules), states, merged.silent, tuple(sorted(kinds.items())), injected
         )
+
+    def _offer(self, collab: _Offerable, merged: MergedSet) -> int:
+        """Racing: the fresh merged set races against the collaboration's incumbent in its
+        next generation; its rules join the master set as spares. Returns the new rules."""
+        before = len(collab.master)
+        ids = collab.offer([m.rule for m in merged.rules], "merge")
+        for rid, m in zip(ids, merged.rules, strict=True):
+            self.provenance[rid] = tuple(sorted(set(self.provenance.get(rid, ())) | set(m.sources)))
+        return len(collab.master) - before
 
     def _reseed(
         self, collab: Zeigler, merged: MergedSet, existing: Mapping[tuple[object, ...], int]

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from rulelang.errors import ZeiglerError
 
-__all__ = ["ZeiglerConfig", "check_accept_z"]
+__all__ = ["MODELS", "RacingConfig", "ZeiglerConfig", "check_accept_z"]
 
-Model = Literal["original", "modified"]
+Model = Literal["racing", "original", "modified"]
+#: The learners: ``racing`` (the default, docs/design.md "Racing") and the dissertation's two.
+MODELS: tuple[str, ...] = ("racing", "original", "modified")
 NewRuleStrength = Literal["zero", "parent"]
 StrengthFrom = Literal["rating", "utility", "incumbent"]
 InitialSpace = Literal["random", "seed"]
@@ -23,6 +25,99 @@ def check_accept_z(name: str, z: object) -> None:
         raise ZeiglerError(f"{name} must be a number >= 0, not {z!r}")
 
 
+def _check_int(name: str, value: object, least: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or value < least:
+        kind = "positive" if least == 1 else "non-negative"
+        raise ZeiglerError(f"{name} must be a {kind} integer, not {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class RacingConfig:
+    """Parameters of the racing learner (docs/design.md, "Racing"; defaults measured there).
+
+    Attributes:
+        screen_problems: most problems of the screening pool, where candidates are raced.
+        confirm_problems: most problems of the confirmation pool, never used to choose a
+            candidate, where the finalists' paired gain is tested.
+        start_problems: problems the incumbent runs on first, shared by the two pools in
+            the ratio of their sizes (so that the first generations are cheap, when
+            gains are large).
+        fresh_problems: new problems per generation; they join the confirmation pool,
+            whose oldest move to the screening pool to keep the ratio (the pools grow
+            to their sizes), whose oldest retire.
+        proposals: candidate edits made per generation (before the race).
+        episodes: episodes the race may run per generation (its budget; a candidate
+            runs only on the problems where it decides otherwise than the incumbent).
+        stages: successive-halving stages; survivors halve after each.
+        first_runs: changed problems each candidate runs on in the first stage; the
+            number doubles with every stage.
+        finalists: candidates of the last stage confirmed on the confirmation pool.
+        accept_z: a finalist is accepted when its paired gain on the confirmation pool
+            exceeds this many standard errors.
+        min_changed: ... and its result differs from the incumbent's on at least this
+            many confirmation problems.
+        penalty: in the race's entry order, a problem the incumbent solves where the
+            candidate decides otherwise counts this much against the failed ones.
+        max_rules: no insertion beyond this many rules.
+    """
+
+    screen_problems: int = 600
+    confirm_problems: int = 1200
+    start_problems: int = 300
+    fresh_problems: int = 60
+    proposals: int = 300
+    episodes: int = 4000
+    stages: int = 6
+    first_runs: int = 8
+    finalists: int = 3
+    accept_z: float = 2.0
+    min_changed: int = 5
+    penalty: float = 0.5
+    max_rules: int = 256
+
+    def __post_init__(self) -> None:
+        names = ("screen_problems", "confirm_problems", "start_problems", "proposals", "episodes")
+        for name in names:
+            _check_int(name, getattr(self, name), 1)
+        for name in ("stages", "first_runs", "finalists", "max_rules"):
+            _check_int(name, getattr(self, name), 1)
+        for name in ("fresh_problems", "min_changed"):
+            _check_int(name, getattr(self, name), 0)
+        check_accept_z("accept_z", self.accept_z)
+        p = self.penalty
+        if isinstance(p, bool) or not isinstance(p, int | float) or not p >= 0:
+            raise ZeiglerError(f"penalty must be a number >= 0, not {p!r}")
+        if self.start_problems < 2:
+            raise ZeiglerError("start_problems must be at least 2 (one a pool)")
+
+    def to_json(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_json(cls, d: object) -> RacingConfig:
+        return _from_json(cls, d, "racing configuration")
+
+
+def _from_json(cls: Any, d: object, what: str) -> Any:
+    """``cls(**d)`` with missing keys at their defaults; unknown keys are errors."""
+    if not isinstance(d, dict):
+        raise ZeiglerError(f"{what} must be a JSON object, not {type(d).__name__}")
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise ZeiglerError(
+            f"unknown {what} key(s): "
+            + ", ".join(unknown)
+            + " (known: "
+            + ", ".join(sorted(known))
+            + ")"
+        )
+    try:
+        return cls(**d)
+    except TypeError as e:  # pragma: no cover - guarded by the key check
+        raise ZeiglerError(f"bad {what}: {e}") from e
+
+
 @dataclass(frozen=True, slots=True)
 class ZeiglerConfig:
     """Parameters of one species' adaptive system.
@@ -30,9 +125,11 @@ class ZeiglerConfig:
     Defaults were chosen by measured learning curves (docs/fidelity.md, D7/D8).
 
     Attributes:
-        model: ``"original"`` (fixed problem set, and-combination, action
-            sequences) or ``"modified"`` (fresh problems each generation, one
-            action per rule), dissertation 3.2 / 3.3.
+        model: ``"racing"`` (the default: the incumbent plus targeted edits, raced on
+            shared problems, docs/design.md "Racing"; :attr:`racing` holds its
+            parameters), or the dissertation's loop: ``"original"`` (fixed problem
+            set, and-combination, action sequences) or ``"modified"`` (fresh problems
+            each generation, one action per rule), dissertation 3.2 / 3.3.
         max_population: size of the first master set (MAX_POPULATION, SPEC §5).
         problem_space_size: initial and maximum M, the size of the problem space
             r_g selected from the master set (SPEC D8).
@@ -72,7 +169,7 @@ class ZeiglerConfig:
             coevolution sets it, zeigler.coevolve.COEVOLUTION_SEARCH).
     """
 
-    model: Model = "modified"
+    model: Model = "racing"
     max_population: int = 1024
     problem_space_size: int = 32
     p_best: int = 8
@@ -93,10 +190,15 @@ class ZeiglerConfig:
     max_span: int = 0
     initial_space: InitialSpace = "random"
     best_mode: BestMode = "rated"
+    racing: RacingConfig = field(default_factory=RacingConfig)
 
     def __post_init__(self) -> None:
-        if self.model not in ("original", "modified"):
-            raise ZeiglerError(f"model must be 'original' or 'modified', not {self.model!r}")
+        if self.model not in MODELS:
+            raise ZeiglerError(
+                "model must be " + ", ".join(repr(m) for m in MODELS) + f", not {self.model!r}"
+            )
+        if not isinstance(self.racing, RacingConfig):
+            raise ZeiglerError("racing must be a RacingConfig")
         if self.strength_from not in ("rating", "utility", "incumbent"):
             raise ZeiglerError(
                 "strength_from must be 'rating', 'utility' or 'incumbent', "
@@ -147,25 +249,14 @@ class ZeiglerConfig:
         return dataclasses.replace(self, **changes)
 
     def to_json(self) -> dict[str, Any]:
-        """The configuration as a JSON-able dict (every field)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """The configuration as a JSON-able dict (every field; ``racing`` nested)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["racing"] = self.racing.to_json()
+        return out
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> ZeiglerConfig:
         """Inverse of :meth:`to_json`; missing keys take defaults, unknown keys are errors."""
-        if not isinstance(d, dict):
-            raise ZeiglerError(f"configuration must be a JSON object, not {type(d).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ZeiglerError(
-                "unknown configuration key(s): "
-                + ", ".join(unknown)
-                + " (known: "
-                + ", ".join(sorted(known))
-                + ")"
-            )
-        try:
-            return cls(**d)
-        except TypeError as e:  # pragma: no cover - guarded by the key check
-            raise ZeiglerError(f"bad configuration: {e}") from e
+        if isinstance(d, dict) and "racing" in d:
+            d = {**d, "racing": RacingConfig.from_json(d["racing"])}
+        return _from_json(cls, d, "configuration")

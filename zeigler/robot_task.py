@@ -56,6 +56,7 @@ class _Group:
     rules: tuple[Rule, ...]
     r0: tuple[Rule, ...]
     seeds: tuple[np.random.SeedSequence, ...]
+    record: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,12 +68,14 @@ class _GroupResult:
     cover_firings: np.ndarray  # (b, k)
     total: np.ndarray
     r0_fired: tuple[int, ...]
+    steps: np.ndarray
+    states: tuple[np.ndarray, ...] | None
 
 
 def _run_job(job: tuple[SimConfig, Schema, tuple[_Group, ...]]) -> tuple[_GroupResult, ...]:
     """Step every group's problems together in one lock-step batch (one worker's job)."""
     sim, schema, groups = job
-    ctls = [RuleController(g.rules, g.r0, schema, g.engine_config) for g in groups]
+    ctls = [RuleController(g.rules, g.r0, schema, g.engine_config, record=g.record) for g in groups]
     sizes = [len(g.seeds) for g in groups]
     ctl: BatchController = ctls[0] if len(ctls) == 1 else GroupedController(ctls, sizes)
     res = run_episodes(
@@ -97,6 +100,8 @@ def _run_job(job: tuple[SimConfig, Schema, tuple[_Group, ...]]) -> tuple[_GroupR
                 st.firings[:, covers],
                 st.total,
                 tuple(r0_fired),
+                c.steps,
+                c.recorded_states() if g.record else None,
             )
         )
         lo = hi
@@ -152,6 +157,21 @@ class RobotTask:
         self.schema = robot_schema(self.sim_config)
 
     @property
+    def condition_sensors(self) -> tuple[str, ...]:
+        """Sensors the racing learner's operators may condition on: all but the clock
+        (``time``, ``steps``), and on ``avoid`` the object sensors, which that task
+        ignores."""
+        objs = {f"o_s_{i}" for i in range(1, self.sim_config.no_of_object_sensors + 1)}
+        skip = {"time", "steps"} | (objs if self.name == "avoid" else set())
+        return tuple(s for s in self.schema.sensor_names if s not in skip)
+
+    @property
+    def memory_sensors(self) -> dict[str, str]:
+        """Sensors that remember a control variable: ``last_turn`` is the last
+        ``change_in_angle`` (the racing learner's ``hold`` operator)."""
+        return {"last_turn": "change_in_angle"}
+
+    @property
     def batch_key(self) -> object:
         """Robot tasks with the same simulator and executor are evaluated together."""
         return ("robot", self.sim_config, id(self.executor), self.jobs, self.batch_size)
@@ -161,9 +181,12 @@ class RobotTask:
         rules: Sequence[Rule],
         r0: Sequence[Rule],
         seeds: Sequence[np.random.SeedSequence],
+        *,
+        record: bool = False,
     ) -> Evaluation:
         """Run ``rules`` on one episode per seed (SPEC §4); f_ip, tf_p from the engine."""
-        return self.evaluate_batch([EvalRequest(self, tuple(rules), tuple(r0), tuple(seeds))])[0]
+        req = EvalRequest(self, tuple(rules), tuple(r0), tuple(seeds), record)
+        return self.evaluate_batch([req])[0]
 
     def evaluate_batch(self, requests: Sequence[EvalRequest]) -> list[Evaluation]:
         """Evaluate requests of robot tasks sharing this one's ``batch_key`` in one batch.
@@ -192,7 +215,14 @@ class RobotTask:
                 assert isinstance(task, RobotTask)
                 take = min(part.stop - lo, len(r.seeds) - p)
                 groups.append(
-                    _Group(task.name, task.engine_config, r.rules, r.r0, r.seeds[p : p + take])
+                    _Group(
+                        task.name,
+                        task.engine_config,
+                        r.rules,
+                        r.r0,
+                        r.seeds[p : p + take],
+                        r.record,
+                    )
                 )
                 who.append(k)
                 lo += take
@@ -209,10 +239,10 @@ class RobotTask:
         for who, res in zip(job_owner, results, strict=True):
             for k, gr in zip(who, res, strict=True):
                 pieces[k].append(gr)
-        return [_merge(pieces[k], len(r.rules)) for k, r in enumerate(requests)]
+        return [_merge(pieces[k], len(r.rules), r.record) for k, r in enumerate(requests)]
 
 
-def _merge(parts: Sequence[_GroupResult], n: int) -> Evaluation:
+def _merge(parts: Sequence[_GroupResult], n: int, record: bool) -> Evaluation:
     """Join a request's pieces (in problem order): set columns first, then the covering
     rules in (episode, creation) order, whatever the jobs were."""
     p = sum(len(b.payoff) for b in parts)
@@ -229,6 +259,9 @@ def _merge(parts: Sequence[_GroupResult], n: int) -> Evaluation:
         r0_fired.extend(i for i in b.r0_fired if i not in r0_fired)
         row += m
         col += len(b.covers)
+    states: tuple[np.ndarray, ...] | None = None
+    if record:
+        states = tuple(x for b in parts for x in (b.states or ()))
     return Evaluation(
         payoff=np.concatenate([b.payoff for b in parts]) if parts else np.zeros(0),
         firings=firings,
@@ -236,4 +269,6 @@ def _merge(parts: Sequence[_GroupResult], n: int) -> Evaluation:
         new_rules=tuple(covers),
         reintroduced=tuple(sorted(r0_fired)),
         success=np.concatenate([b.success for b in parts]) if parts else np.zeros(0, bool),
+        steps=np.concatenate([b.steps for b in parts]) if parts else np.zeros(0, np.int64),
+        states=states,
     )

@@ -40,6 +40,9 @@ class Evaluation:
         new_rules: covering rules (strength 0) created during the run, in order.
         reintroduced: indices into r0 of R0 rules that fired in frozen states.
         success: (P,) bool, optional success flags (None when the task has none).
+        steps: (P,) steps each problem ran (its robot-steps), None when not counted.
+        states: per problem, the ``(steps, sensors)`` states the rule set acted in, in
+            step order and schema sensor order (requests with ``record=True``; else None).
     """
 
     payoff: np.ndarray
@@ -48,6 +51,8 @@ class Evaluation:
     new_rules: tuple[Rule, ...] = ()
     reintroduced: tuple[int, ...] = ()
     success: np.ndarray | None = None
+    steps: np.ndarray | None = None
+    states: tuple[np.ndarray, ...] | None = None
 
     @property
     def credit(self) -> np.ndarray:
@@ -67,19 +72,23 @@ class Task(Protocol):
         rules: Sequence[Rule],
         r0: Sequence[Rule],
         seeds: Sequence[np.random.SeedSequence],
+        *,
+        record: bool = False,
     ) -> Evaluation:
-        """Run ``rules`` on one problem per seed; results depend only on the seeds."""
+        """Run ``rules`` on one problem per seed; results depend only on the seeds.
+        With ``record`` the evaluation carries the states acted in (``Evaluation.states``)."""
         ...
 
 
 @dataclass(frozen=True, slots=True)
 class EvalRequest:
-    """One evaluation to run: ``task.evaluate(rules, r0, seeds)``."""
+    """One evaluation to run: ``task.evaluate(rules, r0, seeds, record=record)``."""
 
     task: Task
     rules: tuple[Rule, ...]
     r0: tuple[Rule, ...]
     seeds: tuple[np.random.SeedSequence, ...]
+    record: bool = False
 
 
 def evaluate_requests(requests: Sequence[EvalRequest]) -> list[Evaluation]:
@@ -102,7 +111,14 @@ def evaluate_requests(requests: Sequence[EvalRequest]) -> list[Evaluation]:
         if batch is not None and getattr(task, "batch_key", None) is not None:
             evs = batch([requests[i] for i in idx])
         else:
-            evs = [task.evaluate(requests[i].rules, requests[i].r0, requests[i].seeds) for i in idx]
+            # ``record`` is passed only when asked for: tasks that never record need not
+            # know the keyword
+            evs = [
+                task.evaluate(r.rules, r.r0, r.seeds, record=True)
+                if r.record
+                else task.evaluate(r.rules, r.r0, r.seeds)
+                for r in (requests[i] for i in idx)
+            ]
         for i, ev in zip(idx, evs, strict=True):
             out[i] = ev
     return [ev for ev in out if ev is not None]
@@ -129,7 +145,8 @@ class PursuitTask:
     fail; a random rule set fails within a few steps. Rules fire by strength
     (highest first, ties by list order); a frozen state first tries R0, then
     covers with a random matching rule of strength 0 that joins the rule list
-    for the remaining problems. An action sequence is performed one step at a
+    for the rest of that problem (as the robot tasks' covering rules do, so that
+    a problem's result depends on its seed alone). An action sequence is performed one step at a
     time (original model).
     """
 
@@ -154,6 +171,8 @@ class PursuitTask:
         rules: Sequence[Rule],
         r0: Sequence[Rule],
         seeds: Sequence[np.random.SeedSequence],
+        *,
+        record: bool = False,
     ) -> Evaluation:
         order = sorted(range(len(rules)), key=lambda i: -rules[i].strength)
         r0_order = sorted(range(len(r0)), key=lambda i: -r0[i].strength)
@@ -162,16 +181,22 @@ class PursuitTask:
         reintroduced: list[int] = []
         counts: list[dict[int, int]] = []
         totals, payoffs, successes = [], [], []
+        names = self.schema.sensor_names
+        states: list[np.ndarray] = []
+        steps_run: list[int] = []
         for seed in seeds:
             rng = np.random.Generator(np.random.PCG64(seed))
+            order = order[: len(rules)]  # a problem's covering rules serve it alone
             fired: dict[int, int] = {}
             total = 0
             offset = int(rng.integers(-2, 3))
             queue: list[Action] = []
             steps = 0
             ok = True
+            seen: list[list[int]] = []
             for _ in range(self.max_step):
                 state = {"offset": offset, "noise": int(rng.integers(0, 4))}
+                seen.append([state[n] for n in names])
                 if not queue:
                     winner = next((i for i in order if all_rules[i].matches(state)), None)
                     if winner is None:
@@ -197,6 +222,8 @@ class PursuitTask:
                     break
                 steps += 1
             counts.append(fired)
+            states.append(np.array(seen, dtype=np.int32).reshape(len(seen), len(names)))
+            steps_run.append(len(seen))
             totals.append(total)
             payoffs.append(episode_payoff(ok, steps, self.max_step))
             successes.append(ok)
@@ -211,6 +238,8 @@ class PursuitTask:
             tuple(new_rules),
             tuple(reintroduced),
             np.array(successes, dtype=bool),
+            np.array(steps_run, dtype=np.int64),
+            tuple(states) if record else None,
         )
 
     def _cover(self, state: dict[str, int], rng: np.random.Generator) -> Rule:

@@ -23,7 +23,7 @@ AVOID, TRACK = (
     next(ln.split()[1] for ln in Path(p).read_text().splitlines() if ln.startswith("species "))
     for p in SEEDS
 )
-TINY = ["--population", "60", "--problems", "4", "--retest", "4", "--seed", "7"]
+TINY = ["--population", "60", "--problems", "8", "--retest", "8", "--episodes", "60", "--seed", "7"]
 
 
 def evolve(*argv: str) -> int:
@@ -76,10 +76,25 @@ def test_run_directory_holds_every_output(base_run: Path) -> None:
     assert [s["name"] for s in cfg["species"]] == [AVOID, TRACK]
     assert cfg["species"][0]["text"] == Path(SEEDS[0]).read_text()
     assert cfg["seed"] == 7 and cfg["zeigler"]["max_population"] == 60
+    # the racing learner by default; the options size its pools and its budget
+    assert cfg["zeigler"]["model"] == "racing"
+    racing = cfg["zeigler"]["racing"]
+    assert (racing["screen_problems"], racing["confirm_problems"], racing["episodes"]) == (8, 8, 60)
+    assert all(x["steps"] > 0 for x in lines if x["generation"] > 1)
+    assert (base_run / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_dissertations_model_searches_around_the_incumbents(tmp_path: Path) -> None:
+    out = tmp_path / "thesis"
+    argv = ["--population", "60", "--problems", "4", "--retest", "4", "--model", "modified"]
+    assert evolve(*SEEDS, *argv, "--generations", "2", "--out", str(out), "--quiet") == 0
+    cfg = json.loads((out / "config.json").read_text())["config"]
+    assert cfg["zeigler"]["model"] == "modified"
     # a coevolution searches around the incumbents (zeigler.coevolve.COEVOLUTION_SEARCH)
     assert cfg["zeigler"]["best_mode"] == "incumbent"
     assert cfg["zeigler"]["strength_from"] == "incumbent"
-    assert (base_run / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    lines = [json.loads(x) for x in (out / "history.jsonl").read_text().splitlines()]
+    assert {x["mode"] for x in lines} <= {"best", "experimental"}
 
 
 def test_same_seed_same_run_byte_for_byte(base_run: Path, tmp_path: Path) -> None:

@@ -50,8 +50,15 @@ class PursuitStates:
         return out
 
 
+#: the dissertation's loop (the racing learner's coevolution: test_coevolve_racing.py)
 CONFIG = ZeiglerConfig(
-    max_population=40, problem_space_size=6, p_best=4, p_random=4, problems=6, retest_problems=6
+    model="modified",
+    max_population=40,
+    problem_space_size=6,
+    p_best=4,
+    p_random=4,
+    problems=6,
+    retest_problems=6,
 )
 LEFT = spec("left", [move_rule(-2, -1, -1), move_rule(0, 0, 0, 0.2)])
 RIGHT = spec("right", [move_rule(1, 2, 1), move_rule(-2, 2, 0, 0.1)])

@@ -25,6 +25,7 @@ COMMANDS = {
     "explain": "zeigler.cli.explain",
     "evolve": "zeigler.cli.evolve",
     "run": "zeigler.cli.run",
+    "compare": "zeigler.cli.compare",
     "show": "zeigler.cli.show",
 }
 

@@ -57,15 +57,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=positive,
         help=f"first master set size (default {base.max_population}, MAX_POPULATION)",
     )
+    rc = base.racing
     parser.add_argument(
         "--problems",
         type=positive,
-        help=f"training problems per generation (default {base.problems})",
+        help="racing: problems of the screening pool (default "
+        f"{rc.screen_problems}); the dissertation's models: training problems per "
+        f"generation (default {base.problems})",
     )
     parser.add_argument(
         "--retest",
         type=non_negative,
-        help=f"re-test problems of a new best-so-far (default {base.retest_problems})",
+        help="racing: problems of the confirmation pool (default "
+        f"{rc.confirm_problems}); the dissertation's models: re-test problems of a new "
+        f"best-so-far (default {base.retest_problems})",
+    )
+    parser.add_argument(
+        "--episodes",
+        type=positive,
+        help=f"racing: episodes a generation's race may run (default {rc.episodes})",
     )
     parser.add_argument(
         "--seed", type=non_negative, help=f"the run's seed (default {DEFAULT_SEED})"
@@ -77,7 +87,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--scheduler", metavar="ADDR|local", help="a dask scheduler address, or 'local'"
     )
     parser.add_argument(
-        "--model", choices=["original", "modified"], help="Zeigler model (default modified)"
+        "--model",
+        choices=["racing", "original", "modified"],
+        help="the learner: racing (default; docs/design.md) or the dissertation's "
+        "original / modified model",
     )
     parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<UTC time>)")
     parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR")
@@ -94,22 +107,42 @@ def _zeigler_config(args: argparse.Namespace) -> Any:
 
     base = ZeiglerConfig()
     changes: dict[str, Any] = {}
+    model = base.model if args.model is None else args.model
+    changes["model"] = model
     if args.population is not None:
         changes["max_population"] = args.population
         if args.population < base.problem_space_size:
             changes["problem_space_size"] = args.population
-    if args.problems is not None:
-        changes["problems"] = args.problems
-    if args.retest is not None:
-        changes["retest_problems"] = args.retest
-    if args.model is not None:
-        changes["model"] = args.model
+    if model == "racing":
+        if args.episodes is not None or args.problems is not None or args.retest is not None:
+            changes["racing"] = _racing_config(base.racing, args)
+    else:
+        if args.episodes is not None:
+            raise ZeiglerError(f"--episodes is the racing learner's; --model {model} has none")
+        if args.problems is not None:
+            changes["problems"] = args.problems
+        if args.retest is not None:
+            changes["retest_problems"] = args.retest
     cfg = base.replace(**changes)
-    if len(args.files) > 1:  # a coevolution searches around its incumbents
+    if len(args.files) > 1 and cfg.model != "racing":  # the thesis loop searches around
         from zeigler.coevolve import coevolution_zeigler_config
 
         cfg = coevolution_zeigler_config(cfg)
     return cfg
+
+
+def _racing_config(rc: Any, args: argparse.Namespace) -> Any:
+    """The racing configuration with the pools and budget the options give; fresh
+    problems per generation shrink to fit smaller pools."""
+    screen = rc.screen_problems if args.problems is None else args.problems
+    confirm = rc.confirm_problems if args.retest is None else max(1, args.retest)
+    return dataclasses.replace(
+        rc,
+        screen_problems=screen,
+        confirm_problems=confirm,
+        start_problems=min(rc.start_problems, screen + confirm),
+        episodes=rc.episodes if args.episodes is None else args.episodes,
+    )
 
 
 def _sim_to_json(sim: Any) -> dict[str, Any]:
@@ -226,6 +259,8 @@ def _resumed_run(args: argparse.Namespace) -> _Run:
                 + ", ".join(f"{s.name} from {s.source}" for s in stored)
                 + "); give the same files, or none"
             )
+    if args.model is None:  # the options are read as the run's model reads them
+        args = argparse.Namespace(**{**vars(args), "model": zcfg.model})
     wanted = _zeigler_config(args).to_json()
     defaults = ZeiglerConfig().to_json()
     mine = zcfg.to_json()
@@ -233,8 +268,11 @@ def _resumed_run(args: argparse.Namespace) -> _Run:
         ("population", "max_population"),
         ("problems", "problems"),
         ("retest", "retest_problems"),
+        ("episodes", "racing"),
         ("model", "model"),
     ):
+        if opt in ("problems", "retest") and zcfg.model == "racing":
+            key = "racing"
         if getattr(args, opt) is not None and wanted[key] != mine[key]:
             raise ZeiglerError(
                 f"--{opt} {getattr(args, opt)} does not agree with the run in {rd.path} "

@@ -16,20 +16,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-from rulelang.ast import RuleSet
 from rulelang.errors import ZeiglerError
 from zeigler.cli._args import non_negative, output_console, positive
+from zeigler.heldout import (
+    MERGE_FITNESS_MAPS,
+    load_rule_files,
+    merge_fitness,
+    wilson_interval,
+)
+
+__all__ = ["load_rule_files", "merge_fitness", "wilson_interval"]
 
 HELP = "run rule files (or a baseline) on held-out maps: success rate with a 95% interval"
 
 DEFAULT_MAPS = 200
 DEFAULT_SEED = 1
-#: Maps each of several rule files runs alone on to measure its fitness in the merge.
-MERGE_FITNESS_MAPS = 50
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -57,69 +61,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--baseline", choices=["reactive", "random"], help="run a simulator baseline instead"
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--per-map",
+        action="store_true",
+        help="with --json: each map's success (0/1) and payoff, in map order",
+    )
     parser.add_argument("--render", metavar="PNG", help="draw the first episode to this file")
     parser.add_argument(
         "--trace", action="store_true", help="print the engine trace of the first map (one file)"
     )
-
-
-#: An interval end this close to 0 or 1 is rounding error of the formula, not information.
-_SNAP = 1e-12
-
-
-def _proportion(x: float) -> float:
-    """``x`` clamped to [0, 1], snapped to 0 or 1 within ``_SNAP``, 12 significant digits."""
-    if x <= _SNAP:
-        return 0.0
-    if x >= 1.0 - _SNAP:
-        return 1.0
-    return float(f"{x:.12g}")
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (95% by default), within [0, 1].
-
-    All successes give exactly 1.0 as the upper end, none exactly 0.0 as the lower.
-    """
-    if n <= 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return _proportion(centre - half), _proportion(centre + half)
-
-
-def _resolve(path: Path) -> Path:
-    """A rule file, or the rule file a run directory stands for."""
-    if not path.is_dir():
-        return path
-    collab = path / "collaboration.rule"
-    if collab.is_file():
-        return collab
-    rules = sorted(p for p in path.glob("*.rule"))
-    if len(rules) == 1:
-        return rules[0]
-    raise ZeiglerError(
-        f"{path}: a directory without collaboration.rule; name the rule file(s) to run"
-    )
-
-
-def load_rule_files(paths: list[str], schema: Any) -> list[tuple[str, RuleSet]]:
-    """Read and parse rule files (run directories resolved); errors say which file.
-
-    The files drive the robot, so they are checked against ``schema`` itself: a
-    declared sensor or action the robot does not have is an error at its line
-    (``zeigler.species.parse_robot_source``).
-    """
-    from rulelang.parser import read_text
-    from zeigler.species import parse_robot_source
-
-    out = []
-    for p in paths:
-        path = _resolve(Path(p))
-        out.append((str(path), parse_robot_source(read_text(path), str(path), schema)))
-    return out
 
 
 class _TracedRules:
@@ -136,23 +86,6 @@ class _TracedRules:
 
     def act(self, obs: Any, active: Any) -> Any:
         return self.run.step(obs, active)
-
-
-def merge_fitness(rule_sets: list[RuleSet], sim: Any, seed: int) -> list[float]:
-    """Each rule set's fitness in a merge, as ``zeigler evolve`` measures its
-    representatives (:func:`zeigler.coevolve.alone_fitness` on the combined task).
-
-    The maps are ``SeedSequence(seed, spawn_key=(MERGE_KEY, 0))``'s children: merge
-    problems no run uses (its merges are those of generations 1 and on) and apart from
-    the held-out maps, so the choice of who decides is not made on the maps scored.
-    """
-    import numpy as np
-
-    from zeigler.coevolve import MERGE_KEY, alone_fitness
-    from zeigler.robot_task import RobotTask
-
-    seeds = np.random.SeedSequence(seed, spawn_key=(MERGE_KEY, 0)).spawn(MERGE_FITNESS_MAPS)
-    return alone_fitness(RobotTask("combined", sim), [rs.rules for rs in rule_sets], seeds)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -245,6 +178,9 @@ def run(args: argparse.Namespace) -> int:
     }
     if merge is not None:
         out["merge_fitness"] = merge
+    if args.per_map:
+        out["success_by_map"] = [int(v) for v in res.success]
+        out["payoff_by_map"] = [round(float(v), 6) for v in res.payoff]
     if args.json:
         print(json.dumps(out, sort_keys=True))
     else:

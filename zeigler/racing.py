@@ -1,0 +1,699 @@
+"""The racing learner: the incumbent plus targeted edits, raced on shared problems
+(docs/design.md, "Racing").
+
+A generation:
+
+1. **Proposals.** :func:`zeigler.proposals.propose` makes candidate edits of the
+   incumbent from its recorded episodes on the *screening pool*; each candidate's
+   problems — those where it decides otherwise than the incumbent at some recorded
+   state (:mod:`zeigler.divergence`) — are known before anything runs. They are put in
+   order by how many failed problems against how many solved ones they touch.
+2. **Race.** Successive halving in which every survivor of stage ``s`` runs on its
+   next ``first_runs * 2**s`` changed problems (in one random order of the screening
+   pool shared by all candidates, so that candidates are compared on the same
+   problems), all candidates of a stage in one batch; after each stage the better half
+   by estimated gain goes on. A candidate's estimated gain per screening problem is its
+   mean paired difference so far times the share of the pool it changes; once it has
+   run on all of them, it is its exact gain on the pool. As many candidates enter as
+   the generation's episode budget pays for.
+3. **Confirmation.** The last stage's best few run on their problems of the
+   *confirmation pool*, problems no choice was ever made on; a finalist whose paired
+   gain there exceeds ``accept_z`` standard errors becomes the incumbent (best-so-far;
+   its runs become the pools' records). Rejected finalists are not proposed again
+   until the incumbent changes.
+4. **Rotation.** Fresh problems join the confirmation pool; its oldest move to the
+   screening pool; the screening pool's oldest retire.
+
+Every candidate runs as a rule file runs on held-out maps (R0 = itself), so the
+incumbent is exactly the set ``zeigler run`` measures. All randomness comes from one
+``SeedSequence``: problem ``k`` of the run is ``(…, POOL, k)``; the generator for
+proposals and chunk order is part of the saved state.
+
+The components of the dissertation keep their roles: the master rule set holds every
+rule that was ever in the incumbent (with the thesis's credit statistics, computed on
+the confirmation pool) and the rules a merge offered, as spares that the
+``reintroduce`` operator can put back; the rule history holds every accepted set;
+weeding keeps the master set to ``max_population`` rules without touching the
+incumbent's.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rulelang.ast import Rule, RuleSet
+from rulelang.errors import ZeiglerError
+from zeigler.config import ZeiglerConfig
+from zeigler.credit import complexities, rule_credit, utilization
+from zeigler.edits import Rebase, apply_edit, describe_edit, ranked
+from zeigler.history import HistoryEntry, RuleHistory
+from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json, rule_to_json
+from zeigler.operators import rule_key
+from zeigler.pools import ProblemPool, Record, records_of
+from zeigler.proposals import Proposal, ProposalContext, operator_counts, propose
+from zeigler.report import GenerationReport
+from zeigler.rundir import canonical
+from zeigler.task import EvalRequest, Evaluation, Task
+
+__all__ = ["STATE_FORMAT", "Racer", "paired_z"]
+
+STATE_FORMAT = "zeigler-racer/1"
+
+# spawn-key tags of the derived seed sequences
+_RNG, _POOL = 0, 3
+#: sensors new conditions never read (a rule on the clock fires once an episode)
+_CLOCK = ("time", "steps")
+
+
+def paired_z(diff: np.ndarray) -> float:
+    """Mean over standard error of paired differences (0 without spread)."""
+    d = np.asarray(diff, dtype=np.float64)
+    if d.size < 2:
+        return 0.0
+    se = float(d.std(ddof=1)) / math.sqrt(d.size)
+    return float(d.mean()) / se if se > 0 else 0.0
+
+
+@dataclass(slots=True)
+class _Candidate:
+    """A candidate in the race: its rules, proposal, problems, and results so far."""
+
+    rules: tuple[Rule, ...]
+    proposal: Proposal
+    screen: np.ndarray  # screening-pool positions where it decides otherwise, in race order
+    done: int = 0  # how many of them it has run on
+    gain: float = 0.0  # sum of paired C_p differences so far
+    runs: dict[int, Record] = field(default_factory=dict)  # screening position -> its run
+
+    def estimate(self, pool_size: int) -> float:
+        """Estimated gain per screening problem (exact once every changed one ran)."""
+        if self.done == 0 or pool_size == 0:
+            return 0.0
+        return self.gain / self.done * self.screen.size / pool_size
+
+    def next_runs(self, stage: int, first: int) -> np.ndarray:
+        """Positions of the problems it runs on in ``stage``."""
+        return self.screen[self.done : self.done + first * 2**stage]
+
+    confirm: np.ndarray | None = None
+    z: float = 0.0
+    confirm_gain: float = 0.0
+    confirm_runs: list[Record] = field(default_factory=list)
+
+
+@dataclass(slots=True)
+class _Generation:
+    """The open generation's race."""
+
+    g: int
+    phase: str  # "restore", "record", "race", "confirm", "done"
+    stage: int = 0
+    alive: list[_Candidate] = field(default_factory=list)
+    finalists: list[_Candidate] = field(default_factory=list)
+    proposals: int = 0
+    kinds: dict[str, int] = field(default_factory=dict)
+    entered: int = 0
+    episodes: int = 0
+    steps: int = 0
+    fresh: list[Record] = field(default_factory=list)
+    accepted: _Candidate | None = None
+    best_z: float | None = None
+    best_gain: float | None = None
+    asked: list[str] = field(default_factory=list)  # what the last ask's requests are
+
+
+def _positions(a: np.ndarray | None) -> list[int]:
+    return [] if a is None else [int(p) for p in a]
+
+
+def _digest(rules: Sequence[Rule]) -> str:
+    text = canonical([rule_to_json(r.with_strength(0.0)) for r in rules])
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+class Racer:
+    """One species (or the collaboration) under the racing learner.
+
+    The same attributes as :class:`zeigler.evolve.Zeigler` where a coordinator or the
+    run directory reads them: ``name``, ``task``, ``config``, ``generation``,
+    ``master``, ``history``, ``best`` (the incumbent, with its position strengths),
+    ``best_cr`` (its CR on the confirmation pool), ``r0``.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        seed: RuleSet,
+        task: Task,
+        config: ZeiglerConfig,
+        seed_seq: np.random.SeedSequence,
+    ) -> None:
+        self.name = name
+        self.seed = seed
+        self.task = task
+        self.config = config
+        self._entropy = int(seed_seq.entropy)  # type: ignore[arg-type]
+        self._spawn_key = tuple(int(k) for k in seed_seq.spawn_key)
+        self.rng = np.random.Generator(np.random.PCG64(self._derive(_RNG)))
+        self.generation = 0
+        self.master = MasterRuleSet()
+        self.history = RuleHistory()
+        rules = ranked(seed.rules)
+        self._ids = tuple(self.master.add(r, 0, origin="seed") for r in rules)
+        self._rules = rules
+        self.best: RuleSet = seed.with_rules(rules)
+        self.best_cr = -math.inf
+        self.screen = ProblemPool()
+        self.confirm = ProblemPool()
+        self._next_problem = 0
+        self._offers: list[tuple[tuple[Rule, ...], str]] = []
+        self._tabu: set[str] = set()
+        self._restore_problems: tuple[list[int], list[int]] | None = None
+        self._open: _Generation | None = None
+        self._pending_fresh: tuple[list[int], list[np.random.SeedSequence]] = ([], [])
+        self.steps = 0  # robot-steps of every generation so far
+
+    @property
+    def r0(self) -> tuple[Rule, ...]:
+        """The frozen-state subtask's rule set: the incumbent itself (as on held-out maps)."""
+        return self._rules
+
+    @property
+    def rules(self) -> tuple[Rule, ...]:
+        """The incumbent in firing order."""
+        return self._rules
+
+    # -- seeds ----------------------------------------------------------------------------------
+
+    def _derive(self, *key: int) -> np.random.SeedSequence:
+        return np.random.SeedSequence(self._entropy, spawn_key=(*self._spawn_key, *key))
+
+    def problem_seed(self, k: int) -> np.random.SeedSequence:
+        """The seed of the run's problem number ``k``."""
+        return self._derive(_POOL, k)
+
+    def _fresh(self, n: int) -> tuple[list[int], list[np.random.SeedSequence]]:
+        ks = list(range(self._next_problem, self._next_problem + n))
+        self._next_problem += n
+        return ks, [self.problem_seed(k) for k in ks]
+
+    def best_rule_ids(self) -> tuple[int, ...]:
+        """Master ids of the incumbent's rules, in firing order."""
+        return self._ids
+
+    # -- the task -------------------------------------------------------------------------------
+
+    def _request(
+        self, rules: Sequence[Rule], seeds: Sequence[np.random.SeedSequence]
+    ) -> EvalRequest:
+        return EvalRequest(self.task, tuple(rules), tuple(rules), tuple(seeds), record=True)
+
+    def _sensors(self) -> tuple[str, ...]:
+        given = getattr(self.task, "condition_sensors", None)
+        if given is not None:
+            return tuple(given)
+        return tuple(s for s in self.task.schema.sensor_names if s not in _CLOCK)
+
+    def _exact(self) -> bool:
+        cfg = getattr(self.task, "engine_config", None)
+        if cfg is None:
+            return True
+        from rulelang.engine import FrozenPolicy
+        from rulelang.matcher import Strategy
+
+        return cfg.strategy is Strategy.STRENGTH and cfg.frozen_policy is not FrozenPolicy.PARTIAL
+
+    def _index(self) -> None:
+        exact = self._exact()
+        self.screen.index(self._rules, self.task.schema, exact=exact)
+        self.confirm.index(self._rules, self.task.schema, exact=exact)
+
+    # -- coevolution hooks ----------------------------------------------------------------------
+
+    def offer(self, rules: Sequence[Rule], label: str = "merge") -> tuple[int, ...]:
+        """A whole rule set to race against the incumbent next generation (e.g. a fresh
+        merge of the species); its rules become spares the ``reintroduce`` operator may
+        put back. Returns the master id of each rule (an equal rule's, if there is one)."""
+        have = {rule_key(e.rule): e.rule_id for e in self.master}
+        ids = []
+        for r in rules:
+            rid = have.get(rule_key(r))
+            if rid is None:
+                rid = have[rule_key(r)] = self.master.add(r, self.generation, origin=label)
+            ids.append(rid)
+        self._offers.append((ranked(rules), label))
+        return tuple(ids)
+
+    def feedback(self, rule_ids: Sequence[int], credit: Sequence[float]) -> None:
+        """Collaboration credit for master rules (kept in their statistics, SPEC §6)."""
+        if len(rule_ids) != len(credit):
+            raise ValueError("rule_ids and credit differ in length")
+        for rid, c in zip(rule_ids, credit, strict=True):
+            self.master.add_credit(int(rid), float(c))
+
+    # -- the generation: ask / tell -------------------------------------------------------------
+
+    def ask(self) -> list[EvalRequest]:
+        """The requests of the generation's next round; [] when it is complete."""
+        gen = self._open
+        if gen is None:
+            gen = self._open = self._begin()
+        if gen.phase == "restore":
+            assert self._restore_problems is not None
+            s, c = self._restore_problems
+            gen.asked = ["restore"]
+            return [self._request(self._rules, [self.problem_seed(k) for k in s + c])]
+        if gen.phase == "record":
+            rc = self.config.racing
+            total = min(rc.start_problems, rc.screen_problems + rc.confirm_problems)
+            ks, seeds = self._fresh(total)
+            gen.asked = ["record"]
+            self._pending_fresh = ks, seeds
+            return [self._request(self._rules, seeds)]
+        if gen.phase == "race":
+            reqs: list[EvalRequest] = []
+            gen.asked = []
+            if gen.stage == 0 and self.config.racing.fresh_problems and self.generation > 0:
+                ks, seeds = self._fresh(self.config.racing.fresh_problems)
+                self._pending_fresh = ks, seeds
+                reqs.append(self._request(self._rules, seeds))
+                gen.asked.append("fresh")
+            seeds_all = self.screen.seeds
+            first = self.config.racing.first_runs
+            for cand in gen.alive:
+                pos = cand.next_runs(gen.stage, first)
+                reqs.append(self._request(cand.rules, [seeds_all[int(p)] for p in pos]))
+                gen.asked.append("stage")
+            return reqs
+        if gen.phase == "confirm":
+            seeds_c = self.confirm.seeds
+            gen.asked = ["confirm"] * len(gen.finalists)
+            return [
+                self._request(c.rules, [seeds_c[int(p)] for p in _positions(c.confirm)])
+                for c in gen.finalists
+            ]
+        return []
+
+    def tell(self, evs: Sequence[Evaluation]) -> None:
+        """The results of the last :meth:`ask`'s requests, in order."""
+        gen = self._open
+        if gen is None or len(evs) != len(gen.asked):
+            raise RuntimeError(f"{self.name}: tell does not answer the last ask")
+        for ev in evs:
+            if ev.steps is not None:
+                gen.steps += int(ev.steps.sum())
+            gen.episodes += len(ev.payoff)
+        if gen.phase == "restore":
+            self._restored(evs[0])
+        elif gen.phase == "record":
+            ks, seeds = self._pending_fresh
+            recs = records_of(ks, seeds, evs[0])
+            rc = self.config.racing
+            n_s = self._screen_share(len(recs))
+            self.screen = ProblemPool(recs[:n_s])
+            self.confirm = ProblemPool(recs[n_s:])
+            self._index()
+            self.best_cr = float(self.confirm.credit.mean())
+            self._start_race(gen)
+        elif gen.phase == "race":
+            evs = list(evs)
+            if gen.asked and gen.asked[0] == "fresh":
+                # fresh problems join the confirmation pool before anything is confirmed
+                ks, seeds = self._pending_fresh
+                gen.fresh = records_of(ks, seeds, evs.pop(0))
+                self.confirm.extend(gen.fresh)
+            self._stage_done(gen, evs)
+        elif gen.phase == "confirm":
+            self._confirmed(gen, evs)
+        gen.asked = []
+
+    def _begin(self) -> _Generation:
+        g = self.generation + 1
+        if self._restore_problems is not None:
+            return _Generation(g, "restore")
+        if not len(self.screen):
+            return _Generation(g, "record")
+        gen = _Generation(g, "race")
+        self._start_race(gen)
+        return gen
+
+    def _restored(self, ev: Evaluation) -> None:
+        assert self._restore_problems is not None
+        s, c = self._restore_problems
+        seeds = [self.problem_seed(k) for k in s + c]
+        recs = records_of(s + c, seeds, ev)
+        self.screen = ProblemPool(recs[: len(s)])
+        self.confirm = ProblemPool(recs[len(s) :])
+        self._index()
+        self._restore_problems = None
+        gen = self._open
+        assert gen is not None
+        gen.steps = gen.episodes = 0  # restoring replays what was there: not this run's work
+        gen.phase = "race"
+        self._start_race(gen)
+
+    # -- proposals and the race
+
+    def _screen_share(self, total: int) -> int:
+        """The screening pool's share of ``total`` problems (at least one each side)."""
+        rc = self.config.racing
+        share = round(total * rc.screen_problems / (rc.screen_problems + rc.confirm_problems))
+        return min(max(1, share), total - 1, rc.screen_problems)
+
+    def _spares(self) -> tuple[Rule, ...]:
+        inside = set(self._ids)
+        return tuple(e.rule for e in self.master if e.rule_id not in inside)
+
+    def _start_race(self, gen: _Generation) -> None:
+        rc = self.config.racing
+        pool = self.screen
+        ctx = ProposalContext(
+            rules=self._rules,
+            pool=pool,
+            schema=self.task.schema,
+            sensors=self._sensors(),
+            memory=getattr(self.task, "memory_sensors", {}),
+            spare=self._spares(),
+            max_rules=rc.max_rules,
+        )
+        props = propose(ctx, self.rng, rc.proposals)
+        offers, self._offers = self._offers, []
+        props = [Proposal(Rebase(rules, label), label) for rules, label in offers] + props
+        gen.proposals = len(props)
+        gen.kinds = operator_counts(props)
+        n = len(pool)
+        rank = np.empty(n, dtype=np.int64)
+        rank[self.rng.permutation(n)] = np.arange(n)  # the race's order of the problems
+        failed = ~pool.success
+        scored: list[tuple[float, int, _Candidate]] = []
+        for k, p in enumerate(props):
+            rules = apply_edit(self._rules, p.edit)
+            if _digest(rules) in self._tabu:
+                continue
+            where = pool.diverging(p.edit)
+            if where.size == 0:
+                continue
+            nf = int(failed[where].sum())
+            score = nf - rc.penalty * (where.size - nf)
+            if isinstance(p.edit, Rebase):
+                score = math.inf  # offered sets always race
+            order = where[np.argsort(rank[where], kind="stable")]
+            scored.append((score, k, _Candidate(rules, p, order)))
+        scored.sort(key=lambda t: (-t[0], t[1]))
+        ranked_c = [c for _, _, c in scored]
+        gen.alive = ranked_c[: self._entrants(ranked_c)]
+        gen.entered = len(gen.alive)
+        gen.stage = 0
+        gen.phase = "race" if gen.alive else "done"
+        if gen.phase == "done":
+            self._finish_race(gen)
+
+    def _entrants(self, ranked_c: Sequence[_Candidate]) -> int:
+        """How many candidates the episode budget lets enter: the cost of the race of the
+        first K (survivors halving, each stage's runs doubling), counted on the
+        best-ordered ones."""
+        rc = self.config.racing
+        sizes = np.array([c.screen.size for c in ranked_c], dtype=np.int64)
+        best = 0
+        for k in range(1, len(ranked_c) + 1):
+            cost, alive, done = 0, k, 0
+            for stage in range(rc.stages):
+                runs = rc.first_runs * 2**stage
+                cost += int(np.minimum(np.maximum(sizes[:alive] - done, 0), runs).sum())
+                done += runs
+                alive = max(1, (alive + 1) // 2)
+            if cost > rc.episodes and best > 0:
+                break
+            best = k
+        return best
+
+    def _stage_done(self, gen: _Generation, evs: Sequence[Evaluation]) -> None:
+        rc = self.config.racing
+        pool = self.screen
+        seeds = pool.seeds
+        problems = pool.problems
+        n = len(pool)
+        for cand, ev in zip(gen.alive, evs, strict=True):
+            pos = cand.next_runs(gen.stage, rc.first_runs)
+            recs = records_of([problems[int(p)] for p in pos], [seeds[int(p)] for p in pos], ev)
+            cand.gain += float(ev.credit.sum() - pool.credit[pos].sum())
+            cand.done += int(pos.size)
+            for p, r in zip(pos, recs, strict=True):
+                cand.runs[int(p)] = r
+        gen.alive.sort(key=lambda c: -c.estimate(n))
+        if gen.stage < rc.stages - 1 and len(gen.alive) > 1:
+            gen.alive = gen.alive[: max(1, (len(gen.alive) + 1) // 2)]
+            gen.stage += 1
+            return
+        # the survivors run on the rest of their changed problems only if confirmed
+        gen.finalists = [c for c in gen.alive[: rc.finalists] if c.estimate(n) > 0]
+        gen.best_gain = gen.alive[0].estimate(n) if gen.alive else None
+        if not gen.finalists:
+            gen.phase = "done"
+            self._finish_race(gen)
+            return
+        for c in gen.finalists:
+            c.confirm = self.confirm.diverging(c.proposal.edit)
+        gen.phase = "confirm"
+
+    def _confirmed(self, gen: _Generation, evs: Sequence[Evaluation]) -> None:
+        rc = self.config.racing
+        pool = self.confirm
+        seeds, problems = pool.seeds, pool.problems
+        best: _Candidate | None = None
+        for cand, ev in zip(gen.finalists, evs, strict=True):
+            pos = np.asarray(_positions(cand.confirm), dtype=np.int64)
+            cand.confirm_runs = records_of(
+                [problems[int(p)] for p in pos], [seeds[int(p)] for p in pos], ev
+            )
+            d = np.zeros(len(pool))
+            d[pos] = ev.credit - pool.credit[pos]
+            cand.z = paired_z(d)
+            cand.confirm_gain = float(d.mean()) if d.size else 0.0
+            ok = cand.z > rc.accept_z and int(np.count_nonzero(d)) >= rc.min_changed
+            if ok and (best is None or cand.z > best.z):
+                best = cand
+        top = max(gen.finalists, key=lambda c: c.z)
+        gen.best_z, gen.best_gain = top.z, top.confirm_gain
+        for cand in gen.finalists:
+            if cand is not best:
+                self._tabu.add(_digest(cand.rules))
+        if best is not None:
+            self._accept(gen, best)
+        gen.phase = "done"
+        self._finish_race(gen)
+
+    def _accept(self, gen: _Generation, cand: _Candidate) -> None:
+        """The candidate becomes the incumbent; its runs become the pools' records (the
+        screening problems it changes but did not run on leave the pool; the rotation
+        fills it up again)."""
+        spos = sorted(cand.runs)
+        self.screen.update(spos, [cand.runs[p] for p in spos])
+        self.screen.remove([int(p) for p in cand.screen[cand.done :]])
+        cpos = _positions(cand.confirm)
+        self.confirm.update(cpos, cand.confirm_runs)
+        old = {rule_key(self.master.get(i).rule): i for i in self._ids}
+        spare = {rule_key(e.rule): e.rule_id for e in self.master}
+        ids = []
+        for r in cand.rules:
+            k = rule_key(r)
+            rid = old.get(k)
+            if rid is None:
+                rid = spare.get(k)
+            if rid is None:
+                rid = self.master.add(r, gen.g, origin=cand.proposal.kind)
+            self.master.set_rule(rid, r)
+            ids.append(rid)
+        self._ids = tuple(ids)
+        self._rules = cand.rules
+        self.best = self.seed.with_rules(cand.rules)
+        self._tabu.clear()
+        gen.accepted = cand
+
+    def _finish_race(self, gen: _Generation) -> None:
+        """Rotation, indexing, statistics and history once the race is decided."""
+        rc = self.config.racing
+        if gen.fresh:
+            # the oldest confirmation problems move on to keep the pools' ratio and caps
+            s, c = len(self.screen), len(self.confirm)
+            move = max(self._screen_share(s + c) - s, c - rc.confirm_problems, 0)
+            self.screen.extend(self.confirm.pop_oldest(move))
+            self.screen.pop_oldest(max(0, len(self.screen) - rc.screen_problems))
+        if gen.accepted is not None:
+            self._index()
+        self.best_cr = float(self.confirm.credit.mean()) if len(self.confirm) else self.best_cr
+        if gen.accepted is not None or not self.history.entries:
+            s_cr = float(self.screen.credit.mean())
+            self.history.append(HistoryEntry(gen.g, s_cr, self._rules, self.best_cr, self._ids))
+        self._record_credit()
+
+    def _record_credit(self) -> None:
+        """The thesis's statistics of the incumbent's rules on the confirmation pool
+        (SPEC §5 step 2: C_ig, f_ig, utilization), so that ratings can be read."""
+        pool = self.confirm
+        if not len(pool) or not self._rules:
+            return
+        f = pool.firings(len(self._rules))
+        total = pool.lengths
+        c_ig = rule_credit(pool.credit, complexities(self._rules), f, total)
+        uses = utilization(f, total).sum(axis=0)
+        self.master.record(self._ids, c_ig.tolist(), f.sum(axis=0).tolist(), uses.tolist())
+
+    def end_generation(self) -> GenerationReport:
+        """Close the generation (after :meth:`ask` returned []) and report it."""
+        gen = self._open
+        if gen is None or gen.phase != "done":
+            raise RuntimeError(f"{self.name}: the generation is not complete")
+        self._open = None
+        self.generation = gen.g
+        self.steps += gen.steps
+        weeded = self._weed()
+        acc = gen.accepted
+        race: dict[str, Any] = {
+            "proposals": gen.proposals,
+            "operators": dict(sorted(gen.kinds.items())),
+            "entered": gen.entered,
+            "finalists": len(gen.finalists),
+            "episodes": gen.episodes,
+            "best_z": None if gen.best_z is None else round(gen.best_z, 3),
+            "best_gain": None if gen.best_gain is None else round(gen.best_gain, 4),
+        }
+        if acc is not None:
+            race["edit"] = describe_edit(acc.proposal.edit)
+            race["operator"] = acc.proposal.kind
+            race["z"] = round(acc.z, 3)
+            race["gain"] = round(acc.confirm_gain, 4)
+        success = float(self.confirm.success.mean()) if len(self.confirm) else None
+        return GenerationReport(
+            generation=gen.g,
+            mode="race",
+            cr=float(self.screen.credit.mean()) if len(self.screen) else 0.0,
+            best_cr=self.best_cr,
+            accepted=acc is not None,
+            master_size=len(self.master),
+            space_size=len(self._rules),
+            weeded=weeded,
+            new_rules=gen.entered,
+            covering_rules=0,
+            retest_cr=None if acc is None else self.best_cr,
+            success=success,
+            steps=gen.steps,
+            race=race,
+        )
+
+    def _weed(self) -> int:
+        """Keep the master set to ``max_population`` rules: the oldest rules outside the
+        incumbent go first; the incumbent's rules are never weeded."""
+        cap = self.config.max_population
+        extra = len(self.master) - cap
+        if extra <= 0:
+            return 0
+        inside = set(self._ids)
+        out = [e.rule_id for e in self.master if e.rule_id not in inside][:extra]
+        self.master.remove(out)
+        return len(out)
+
+    def step(self) -> GenerationReport:
+        """One whole generation, evaluating in process (for tests and single use)."""
+        from zeigler.task import evaluate_requests
+
+        while reqs := self.ask():
+            self.tell(evaluate_requests(reqs))
+        return self.end_generation()
+
+    # -- state ----------------------------------------------------------------------------------
+
+    def state_dict(self, *, fragments: bool = False) -> dict[str, Any]:
+        """The state between generations as JSON-able data. The pools are saved as their
+        problem numbers; the incumbent's records are replayed when the state is loaded."""
+        if self._open is not None:
+            raise RuntimeError(f"{self.name}: cannot save in the middle of a generation")
+        st = self.rng.bit_generator.state
+        restore = self._restore_problems
+        return {
+            "format": STATE_FORMAT,
+            "name": self.name,
+            "config": self.config.to_json(),
+            "seed": rule_set_to_json(self.seed),
+            "entropy": str(self._entropy),
+            "spawn_key": list(self._spawn_key),
+            "rng": {
+                "bit_generator": st["bit_generator"],
+                "state": str(st["state"]["state"]),
+                "inc": str(st["state"]["inc"]),
+                "has_uint32": int(st["has_uint32"]),
+                "uinteger": int(st["uinteger"]),
+            },
+            "generation": self.generation,
+            "rules": [rule_to_json(r) for r in self._rules],
+            "rule_ids": list(self._ids),
+            "master": self.master.to_json_fragment() if fragments else self.master.to_json(),
+            "history": self.history.to_json_fragment() if fragments else self.history.to_json(),
+            "best_cr": None if math.isinf(self.best_cr) else self.best_cr,
+            "screen": list(restore[0]) if restore else list(self.screen.problems),
+            "confirm": list(restore[1]) if restore else list(self.confirm.problems),
+            "next_problem": self._next_problem,
+            "offers": [
+                {"label": label, "rules": [rule_to_json(r) for r in rules]}
+                for rules, label in self._offers
+            ],
+            "tabu": sorted(self._tabu),
+            "steps": self.steps,
+        }
+
+    @classmethod
+    def from_state_dict(cls, d: dict[str, Any], task: Task) -> Racer:
+        """Rebuild a Racer from :meth:`state_dict`; it continues exactly where it stopped
+        (its first round replays the incumbent on the pools' problems)."""
+        from zeigler.master import rule_from_json
+
+        if not isinstance(d, dict) or d.get("format") != STATE_FORMAT:
+            raise ZeiglerError(f"not a saved racer state (expected format {STATE_FORMAT!r})")
+        try:
+            self = cls.__new__(cls)
+            self.name = str(d["name"])
+            self.config = ZeiglerConfig.from_json(d["config"])
+            self.seed = rule_set_from_json(d["seed"])
+            self.task = task
+            self._entropy = int(d["entropy"])
+            self._spawn_key = tuple(int(k) for k in d["spawn_key"])
+            bg = np.random.PCG64()
+            r = d["rng"]
+            bg.state = {
+                "bit_generator": r["bit_generator"],
+                "state": {"state": int(r["state"]), "inc": int(r["inc"])},
+                "has_uint32": int(r["has_uint32"]),
+                "uinteger": int(r["uinteger"]),
+            }
+            self.rng = np.random.Generator(bg)
+            self.generation = int(d["generation"])
+            self._rules = tuple(rule_from_json(x) for x in d["rules"])
+            self._ids = tuple(int(i) for i in d["rule_ids"])
+            self.master = MasterRuleSet.from_json(d["master"])
+            self.history = RuleHistory.from_json(d["history"])
+            self.best = self.seed.with_rules(self._rules)
+            self.best_cr = -math.inf if d["best_cr"] is None else float(d["best_cr"])
+            screen = [int(k) for k in d["screen"]]
+            confirm = [int(k) for k in d["confirm"]]
+            self._restore_problems = (screen, confirm) if screen or confirm else None
+            self.screen = ProblemPool()
+            self.confirm = ProblemPool()
+            self._next_problem = int(d["next_problem"])
+            self._offers = [
+                (tuple(rule_from_json(x) for x in o["rules"]), str(o["label"])) for o in d["offers"]
+            ]
+            self._tabu = {str(t) for t in d["tabu"]}
+            self.steps = int(d["steps"])
+            self._open = None
+            self._pending_fresh = ([], [])
+        except (KeyError, TypeError, ValueError) as e:
+            raise ZeiglerError(f"corrupt saved racer state: {e}") from e
+        if len(self._ids) != len(self._rules) or any(i not in self.master for i in self._ids):
+            raise ZeiglerError("corrupt saved racer state: the incumbent's rules are not in master")
+        return self
