@@ -314,7 +314,6 @@ class Racer:
         elif gen.phase == "record":
             ks, seeds = self._pending_fresh
             recs = records_of(ks, seeds, evs[0])
-            rc = self.config.racing
             n_s = self._screen_share(len(recs))
             self.screen = ProblemPool(recs[:n_s])
             self.confirm = ProblemPool(recs[n_s:])

@@ -48,6 +48,9 @@ def test_paired_z() -> None:
     assert paired_z(d) == pytest.approx(d.mean() / (d.std(ddof=1) / 2.0))
 
 
+SLOW = ("change_in_speed", -5)
+
+
 def test_a_candidate_replays_the_incumbent_where_it_decides_alike() -> None:
     """The premise of the race: off its changed problems a candidate's result is the
     incumbent's, bit for bit, covering and noise included (robot task)."""

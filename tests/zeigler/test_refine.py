@@ -102,7 +102,9 @@ def _pool(task: PursuitTask, rules: tuple[Rule, ...], n: int, seed: int) -> Prob
     assert ev.states is not None and ev.success is not None
     recs = [
         Record(k, s, float(c), bool(ok), st_)
-        for k, (s, c, ok, st_) in enumerate(zip(seeds, ev.credit, ev.success, ev.states))
+        for k, (s, c, ok, st_) in enumerate(
+            zip(seeds, ev.credit, ev.success, ev.states, strict=True)
+        )
     ]
     pool = ProblemPool(recs)
     pool.index(rules, task.schema)
