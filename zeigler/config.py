@@ -40,8 +40,8 @@ class RacingConfig:
         confirm_problems: most problems of the confirmation pool, never used to choose a
             candidate, where the finalists' paired gain is tested.
         start_problems: problems the incumbent runs on first, shared by the two pools in
-            the ratio of their sizes (so that the first generations are cheap, when
-            gains are large).
+            the ratio of their sizes; None: both pools full from the start (a smaller
+            start makes the first generations cheap, for runs on a small budget).
         fresh_problems: new problems per generation; they join the confirmation pool,
             whose oldest move to the screening pool to keep the ratio (the pools grow
             to their sizes), whose oldest retire.
@@ -59,11 +59,14 @@ class RacingConfig:
         penalty: in the race's entry order, a problem the incumbent solves where the
             candidate decides otherwise counts this much against the failed ones.
         max_rules: no insertion beyond this many rules.
+        tabu_generations: a finalist that was not accepted is not proposed again for
+            this many generations while the incumbent stays (a retry would test it
+            again on mostly the same problems).
     """
 
     screen_problems: int = 600
     confirm_problems: int = 1200
-    start_problems: int = 300
+    start_problems: int | None = None
     fresh_problems: int = 60
     proposals: int = 300
     episodes: int = 4000
@@ -74,21 +77,21 @@ class RacingConfig:
     min_changed: int = 5
     penalty: float = 0.5
     max_rules: int = 256
+    tabu_generations: int = 10
 
     def __post_init__(self) -> None:
-        names = ("screen_problems", "confirm_problems", "start_problems", "proposals", "episodes")
-        for name in names:
+        for name in ("screen_problems", "confirm_problems", "proposals", "episodes"):
             _check_int(name, getattr(self, name), 1)
         for name in ("stages", "first_runs", "finalists", "max_rules"):
             _check_int(name, getattr(self, name), 1)
-        for name in ("fresh_problems", "min_changed"):
+        for name in ("fresh_problems", "min_changed", "tabu_generations"):
             _check_int(name, getattr(self, name), 0)
         check_accept_z("accept_z", self.accept_z)
         p = self.penalty
         if isinstance(p, bool) or not isinstance(p, int | float) or not p >= 0:
             raise ZeiglerError(f"penalty must be a number >= 0, not {p!r}")
-        if self.start_problems < 2:
-            raise ZeiglerError("start_problems must be at least 2 (one a pool)")
+        if self.start_problems is not None:
+            _check_int("start_problems", self.start_problems, 2)
 
     def to_json(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -11,36 +11,70 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import IO, Any, Protocol
 
 from zeigler.coevolve import CoevolutionReport
+from zeigler.report import GenerationReport
 from zeigler.species import COLLABORATION
 
 __all__ = ["Display", "LiveDisplay", "PlainDisplay", "QuietDisplay", "Row", "make_display", "rows"]
 
-#: One row of the progress table: name, mode, CR, best-so-far, master size, space size, weeded.
-Row = tuple[str, str, float, float, int, int, int]
+
+@dataclass(frozen=True, slots=True)
+class Row:
+    """One instance's line of the progress table, from its latest generation.
+
+    Attributes:
+        name: species name (or ``collaboration``).
+        generation: the instance's own generation (the collaboration's is one behind).
+        mode: ``race`` (racing learner) or ``best``/``experimental`` (the thesis loop).
+        best: best-so-far CR (racing: on its confirmation pool; thesis: re-tested).
+        solved: share of problems the best-so-far set solves (confirmation pool), or
+            of the generation's training problems (thesis), None if not known.
+        rules: rules in the best-so-far set (thesis: in the problem space).
+        change: what the generation changed (racing: the accepted edit).
+        steps: robot-steps of that generation.
+    """
+
+    name: str
+    generation: int
+    mode: str
+    best: float
+    solved: float | None
+    rules: int
+    change: str
+    steps: int
+
+
+def _change(r: GenerationReport) -> str:
+    race = r.race
+    if race is not None:
+        if r.accepted:
+            return f"{race.get('edit', '')} ({race.get('operator', '')}, z {race.get('z', 0):.1f})"
+        z = race.get("best_z")
+        return "no gain" + ("" if z is None else f" (best z {z:.1f})")
+    return "new best-so-far" if r.accepted else f"{r.new_rules} new rules, {r.weeded} weeded"
 
 
 def rows(report: CoevolutionReport) -> list[Row]:
-    """The table rows of one generation: each species, then the collaboration."""
-    out: list[Row] = []
-    items: list[tuple[str, Any]] = list(report.species)
+    """The table rows of one step: each species, then the collaboration."""
+    items: list[tuple[str, GenerationReport]] = list(report.species)
     if report.collaboration is not None:
         items.append((COLLABORATION, report.collaboration))
-    for name, r in items:
-        out.append(
-            (
-                name,
-                str(r.mode),
-                float(r.cr),
-                float(r.best_cr),
-                int(r.master_size),
-                int(r.space_size),
-                int(r.weeded),
-            )
+    return [
+        Row(
+            name,
+            int(r.generation),
+            str(r.mode),
+            float(r.best_cr),
+            r.success,
+            int(r.space_size),
+            _change(r),
+            int(r.steps),
         )
-    return out
+        for name, r in items
+    ]
 
 
 def _clock(seconds: float) -> str:
@@ -70,6 +104,7 @@ class _Timing:
         self.first = 0
         self.total = 0
         self.done = 0
+        self.steps = 0
 
     def start(self, done: int, total: int) -> None:
         self.t0, self.first, self.total, self.done = time.monotonic(), done, total, done
@@ -85,9 +120,14 @@ class _Timing:
 
     def status(self) -> str:
         rem = self.remaining()
-        return f"elapsed {_clock(self.elapsed())}, remaining " + (
+        steps = f"{self.steps / 1e6:.1f}M robot-steps, " if self.steps else ""
+        return f"{steps}elapsed {_clock(self.elapsed())}, remaining " + (
             "?" if rem is None else _clock(rem)
         )
+
+
+def _solved(x: float | None) -> str:
+    return "" if x is None else f", solved {100 * x:.0f}%"
 
 
 class QuietDisplay:
@@ -113,6 +153,7 @@ class PlainDisplay:
         self.stream = stream
         self.every = max(1, every)
         self.timing = _Timing()
+        self._last: dict[str, Row] = {}
 
     def start(self, done: int, total: int) -> None:
         self.timing.start(done, total)
@@ -120,14 +161,24 @@ class PlainDisplay:
         self.stream.flush()
 
     def update(self, report: CoevolutionReport) -> None:
-        self.timing.done = report.generation
-        g = report.generation
-        if g % self.every and g != self.timing.total:
+        new = rows(report)
+        self.timing.steps += sum(r.steps for r in new)
+        self._last.update({r.name: r for r in new})
+        closing = not report.species  # the collaboration's last generation, after the run's
+        if not closing:
+            self.timing.done = report.generation
+        g = self.timing.done
+        if g == self.timing.total:
+            # with a collaboration, its closing generation comes last: print the end once
+            pending = report.collaboration is not None or report.merge is not None
+            if pending and not closing:
+                return
+        elif closing or g % self.every:
             return
-        parts = [
-            f"{name} best {best:.1f} cr {cr:.1f} ({mode[:3]}, master {master})"
-            for name, mode, cr, best, master, _space, _weeded in rows(report)
-        ]
+        parts = []
+        for r in sorted(self._last.values(), key=lambda r: r.name == COLLABORATION):
+            at = "" if r.generation == g else f" (generation {r.generation})"
+            parts.append(f"{r.name}{at} best {r.best:.1f}{_solved(r.solved)}, {r.rules} rules")
         self.stream.write(
             f"generation {g}/{self.timing.total}: "
             + "; ".join(parts)
@@ -169,18 +220,20 @@ class LiveDisplay:
         table = Table(
             title=title, caption=self.timing.status() + (f"  {self.note}" if self.note else "")
         )
-        for col in ("species", "mode", "CR", "best-so-far", "master", "space", "weeded"):
-            table.add_column(col, justify="left" if col in ("species", "mode") else "right")
-        for name, mode, cr, best, master, space, weeded in self.last:
-            style = "bold" if name == COLLABORATION else None
+        left = ("species", "mode", "last change")
+        cols = ("species", "gen", "mode", "best-so-far CR", "solved", "rules", "last change")
+        for col in cols:
+            table.add_column(col, justify="left" if col in left else "right")
+        for r in self.last:
+            style = "bold" if r.name == COLLABORATION else None
             table.add_row(
-                name,
-                mode,
-                f"{cr:.1f}",
-                f"{best:.1f}",
-                str(master),
-                str(space),
-                str(weeded),
+                r.name,
+                str(r.generation),
+                r.mode,
+                f"{r.best:.1f}",
+                "" if r.solved is None else f"{100 * r.solved:.0f}%",
+                str(r.rules),
+                r.change,
                 style=style,
             )
         return table
@@ -193,10 +246,12 @@ class LiveDisplay:
     def update(self, report: CoevolutionReport) -> None:
         self.generation = self.timing.done = report.generation
         # Keep each instance's latest row (the collaboration reports one step later).
-        fresh = {r[0]: r for r in rows(report)}
-        merged = [fresh.pop(r[0], r) for r in self.last]
+        new = rows(report)
+        self.timing.steps += sum(r.steps for r in new)
+        fresh = {r.name: r for r in new}
+        merged = [fresh.pop(r.name, r) for r in self.last]
         self.last = merged + list(fresh.values())
-        self.last.sort(key=lambda r: r[0] == COLLABORATION)
+        self.last.sort(key=lambda r: r.name == COLLABORATION)
         self.live.refresh()
 
     def message(self, text: str) -> None:

@@ -51,7 +51,7 @@ from rulelang.ast import Rule, RuleSet
 from rulelang.errors import ZeiglerError
 from zeigler.config import ZeiglerConfig
 from zeigler.credit import complexities, rule_credit, utilization
-from zeigler.edits import Rebase, apply_edit, describe_edit, ranked
+from zeigler.edits import Edit, Insert, Rebase, Replace, apply_edit, describe_edit, ranked
 from zeigler.history import HistoryEntry, RuleHistory
 from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json, rule_to_json
 from zeigler.operators import rule_key
@@ -84,9 +84,9 @@ def paired_z(diff: np.ndarray) -> float:
 class _Candidate:
     """A candidate in the race: its rules, proposal, problems, and results so far."""
 
-    rules: tuple[Rule, ...]
     proposal: Proposal
     screen: np.ndarray  # screening-pool positions where it decides otherwise, in race order
+    rules: tuple[Rule, ...] = ()  # the candidate list, made when it enters the race
     done: int = 0  # how many of them it has run on
     gain: float = 0.0  # sum of paired C_p differences so far
     runs: dict[int, Record] = field(default_factory=dict)  # screening position -> its run
@@ -97,14 +97,18 @@ class _Candidate:
             return 0.0
         return self.gain / self.done * self.screen.size / pool_size
 
-    def next_runs(self, stage: int, first: int) -> np.ndarray:
-        """Positions of the problems it runs on in ``stage``."""
+    def next_runs(self, stage: int, first: int, *, rest: bool = False) -> np.ndarray:
+        """Positions of the problems it runs on in ``stage`` (``rest``: all it has left)."""
+        if rest:
+            return self.screen[self.done :]
         return self.screen[self.done : self.done + first * 2**stage]
 
-    confirm: np.ndarray | None = None
+    confirm: np.ndarray | None = None  # confirmation positions it changes, in halves
+    halves: tuple[np.ndarray, np.ndarray] | None = None
     z: float = 0.0
     confirm_gain: float = 0.0
-    confirm_runs: list[Record] = field(default_factory=list)
+    confirm_diff: dict[int, float] = field(default_factory=dict)  # position -> difference
+    confirm_runs: dict[int, Record] = field(default_factory=dict)
 
 
 @dataclass(slots=True)
@@ -114,6 +118,9 @@ class _Generation:
     g: int
     phase: str  # "restore", "record", "race", "confirm", "done"
     stage: int = 0
+    race_cost: int = 0  # episodes the race has run
+    rest: bool = False  # the next stage runs the survivors on all their problems left
+    half: int = 0  # the confirmation's half
     alive: list[_Candidate] = field(default_factory=list)
     finalists: list[_Candidate] = field(default_factory=list)
     proposals: int = 0
@@ -132,9 +139,21 @@ def _positions(a: np.ndarray | None) -> list[int]:
     return [] if a is None else [int(p) for p in a]
 
 
-def _digest(rules: Sequence[Rule]) -> str:
-    text = canonical([rule_to_json(r.with_strength(0.0)) for r in rules])
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
+def _halves(c: _Candidate) -> tuple[np.ndarray, np.ndarray]:
+    if c.halves is None:
+        raise RuntimeError("the candidate has no confirmation problems")
+    return c.halves
+
+
+def _digest(edit: Edit) -> str:
+    """A stable name of an edit of the current incumbent (the tabu list's key)."""
+    if isinstance(edit, Rebase):
+        body: Any = [rule_to_json(r.with_strength(0.0)) for r in edit.rules]
+    else:
+        rules = (edit.rule,) if isinstance(edit, Replace | Insert) else getattr(edit, "rules", ())
+        body = [rule_to_json(r.with_strength(0.0)) for r in rules]
+    key = [type(edit).__name__, getattr(edit, "index", None), getattr(edit, "before", None), body]
+    return hashlib.sha256(canonical(key).encode()).hexdigest()[:20]
 
 
 class Racer:
@@ -173,7 +192,7 @@ class Racer:
         self.confirm = ProblemPool()
         self._next_problem = 0
         self._offers: list[tuple[tuple[Rule, ...], str]] = []
-        self._tabu: set[str] = set()
+        self._tabu: dict[str, int] = {}  # rejected edit -> the generation it was rejected
         self._restore_problems: tuple[list[int], list[int]] | None = None
         self._open: _Generation | None = None
         self._pending_fresh: tuple[list[int], list[np.random.SeedSequence]] = ([], [])
@@ -271,7 +290,8 @@ class Racer:
             return [self._request(self._rules, [self.problem_seed(k) for k in s + c])]
         if gen.phase == "record":
             rc = self.config.racing
-            total = min(rc.start_problems, rc.screen_problems + rc.confirm_problems)
+            full = rc.screen_problems + rc.confirm_problems
+            total = full if rc.start_problems is None else min(rc.start_problems, full)
             ks, seeds = self._fresh(total)
             gen.asked = ["record"]
             self._pending_fresh = ks, seeds
@@ -287,7 +307,7 @@ class Racer:
             seeds_all = self.screen.seeds
             first = self.config.racing.first_runs
             for cand in gen.alive:
-                pos = cand.next_runs(gen.stage, first)
+                pos = cand.next_runs(gen.stage, first, rest=gen.rest)
                 reqs.append(self._request(cand.rules, [seeds_all[int(p)] for p in pos]))
                 gen.asked.append("stage")
             return reqs
@@ -295,7 +315,7 @@ class Racer:
             seeds_c = self.confirm.seeds
             gen.asked = ["confirm"] * len(gen.finalists)
             return [
-                self._request(c.rules, [seeds_c[int(p)] for p in _positions(c.confirm)])
+                self._request(c.rules, [seeds_c[int(p)] for p in _halves(c)[gen.half]])
                 for c in gen.finalists
             ]
         return []
@@ -334,6 +354,8 @@ class Racer:
 
     def _begin(self) -> _Generation:
         g = self.generation + 1
+        keep = self.config.racing.tabu_generations
+        self._tabu = {k: t for k, t in self._tabu.items() if g - t <= keep}
         if self._restore_problems is not None:
             return _Generation(g, "restore")
         if not len(self.screen):
@@ -392,9 +414,8 @@ class Racer:
         failed = ~pool.success
         scored: list[tuple[float, int, _Candidate]] = []
         for k, p in enumerate(props):
-            rules = apply_edit(self._rules, p.edit)
-            if _digest(rules) in self._tabu:
-                continue
+            if self._tabu and _digest(p.edit) in self._tabu:
+                continue  # rejected lately (the pools have not moved on much since)
             where = pool.diverging(p.edit)
             if where.size == 0:
                 continue
@@ -403,10 +424,12 @@ class Racer:
             if isinstance(p.edit, Rebase):
                 score = math.inf  # offered sets always race
             order = where[np.argsort(rank[where], kind="stable")]
-            scored.append((score, k, _Candidate(rules, p, order)))
+            scored.append((score, k, _Candidate(p, order)))
         scored.sort(key=lambda t: (-t[0], t[1]))
         ranked_c = [c for _, _, c in scored]
         gen.alive = ranked_c[: self._entrants(ranked_c)]
+        for c in gen.alive:
+            c.rules = apply_edit(self._rules, c.proposal.edit)
         gen.entered = len(gen.alive)
         gen.stage = 0
         gen.phase = "race" if gen.alive else "done"
@@ -439,15 +462,21 @@ class Racer:
         problems = pool.problems
         n = len(pool)
         for cand, ev in zip(gen.alive, evs, strict=True):
-            pos = cand.next_runs(gen.stage, rc.first_runs)
+            pos = cand.next_runs(gen.stage, rc.first_runs, rest=gen.rest)
+            gen.race_cost += int(pos.size)
             recs = records_of([problems[int(p)] for p in pos], [seeds[int(p)] for p in pos], ev)
             cand.gain += float(ev.credit.sum() - pool.credit[pos].sum())
             cand.done += int(pos.size)
             for p, r in zip(pos, recs, strict=True):
                 cand.runs[int(p)] = r
         gen.alive.sort(key=lambda c: -c.estimate(n))
-        if gen.stage < rc.stages - 1 and len(gen.alive) > 1:
-            gen.alive = gen.alive[: max(1, (len(gen.alive) + 1) // 2)]
+        left = sum(c.screen.size - c.done for c in gen.alive)
+        if left and gen.stage < rc.stages - 1 and len(gen.alive) > 1:
+            # halve, unless the rest of every survivor's problems fits the budget left
+            if gen.race_cost + left > rc.episodes:
+                gen.alive = gen.alive[: max(1, (len(gen.alive) + 1) // 2)]
+            else:
+                gen.rest = True
             gen.stage += 1
             return
         # the survivors run on the rest of their changed problems only if confirmed
@@ -457,32 +486,56 @@ class Racer:
             gen.phase = "done"
             self._finish_race(gen)
             return
+        half = np.zeros(len(self.confirm), dtype=bool)
+        half[self.rng.permutation(len(self.confirm))[: len(self.confirm) // 2]] = True
         for c in gen.finalists:
             c.confirm = self.confirm.diverging(c.proposal.edit)
+            c.halves = (c.confirm[half[c.confirm]], c.confirm[~half[c.confirm]])
+        gen.half = 0
         gen.phase = "confirm"
 
     def _confirmed(self, gen: _Generation, evs: Sequence[Evaluation]) -> None:
+        """A confirmation half is in. After the first, a finalist goes on only if its
+        paired z on that half is at least ``accept_z / 2`` (a real gain is about
+        ``1/sqrt 2`` of its whole-pool z there); after the second, the best one whose z
+        on the whole pool exceeds ``accept_z`` is accepted."""
         rc = self.config.racing
         pool = self.confirm
         seeds, problems = pool.seeds, pool.problems
-        best: _Candidate | None = None
+        n = len(pool)
         for cand, ev in zip(gen.finalists, evs, strict=True):
-            pos = np.asarray(_positions(cand.confirm), dtype=np.int64)
-            cand.confirm_runs = records_of(
-                [problems[int(p)] for p in pos], [seeds[int(p)] for p in pos], ev
-            )
-            d = np.zeros(len(pool))
-            d[pos] = ev.credit - pool.credit[pos]
+            pos = _halves(cand)[gen.half]
+            recs = records_of([problems[int(p)] for p in pos], [seeds[int(p)] for p in pos], ev)
+            for p, r, c in zip(pos, recs, ev.credit, strict=True):
+                cand.confirm_runs[int(p)] = r
+                cand.confirm_diff[int(p)] = float(c - pool.credit[p])
+            size = n // 2 if gen.half == 0 else n
+            d = np.zeros(max(size, 1))
+            d[: len(cand.confirm_diff)] = list(cand.confirm_diff.values())
             cand.z = paired_z(d)
-            cand.confirm_gain = float(d.mean()) if d.size else 0.0
-            ok = cand.z > rc.accept_z and int(np.count_nonzero(d)) >= rc.min_changed
+            cand.confirm_gain = float(d.mean())
+        rejected: list[_Candidate] = []
+        if gen.half == 0:
+            go = [c for c in gen.finalists if c.z >= rc.accept_z / 2]
+            rejected = [c for c in gen.finalists if c not in go]
+            if go:
+                gen.best_z = max(c.z for c in gen.finalists)
+                for c in rejected:
+                    self._tabu[_digest(c.proposal.edit)] = gen.g
+                gen.finalists = go
+                gen.half = 1
+                return
+        best: _Candidate | None = None
+        for cand in gen.finalists:
+            changed = sum(1 for v in cand.confirm_diff.values() if v != 0.0)
+            ok = gen.half == 1 and cand.z > rc.accept_z and changed >= rc.min_changed
             if ok and (best is None or cand.z > best.z):
                 best = cand
         top = max(gen.finalists, key=lambda c: c.z)
         gen.best_z, gen.best_gain = top.z, top.confirm_gain
         for cand in gen.finalists:
             if cand is not best:
-                self._tabu.add(_digest(cand.rules))
+                self._tabu[_digest(cand.proposal.edit)] = gen.g
         if best is not None:
             self._accept(gen, best)
         gen.phase = "done"
@@ -495,8 +548,8 @@ class Racer:
         spos = sorted(cand.runs)
         self.screen.update(spos, [cand.runs[p] for p in spos])
         self.screen.remove([int(p) for p in cand.screen[cand.done :]])
-        cpos = _positions(cand.confirm)
-        self.confirm.update(cpos, cand.confirm_runs)
+        cpos = sorted(cand.confirm_runs)
+        self.confirm.update(cpos, [cand.confirm_runs[p] for p in cpos])
         old = {rule_key(self.master.get(i).rule): i for i in self._ids}
         spare = {rule_key(e.rule): e.rule_id for e in self.master}
         ids = []
@@ -642,7 +695,7 @@ class Racer:
                 {"label": label, "rules": [rule_to_json(r) for r in rules]}
                 for rules, label in self._offers
             ],
-            "tabu": sorted(self._tabu),
+            "tabu": [[k, g] for k, g in sorted(self._tabu.items())],
             "steps": self.steps,
         }
 
@@ -687,7 +740,7 @@ class Racer:
             self._offers = [
                 (tuple(rule_from_json(x) for x in o["rules"]), str(o["label"])) for o in d["offers"]
             ]
-            self._tabu = {str(t) for t in d["tabu"]}
+            self._tabu = {str(k): int(g) for k, g in d["tabu"]}
             self.steps = int(d["steps"])
             self._open = None
             self._pending_fresh = ([], [])

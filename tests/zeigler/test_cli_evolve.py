@@ -368,6 +368,7 @@ def _report(g: int) -> object:
 def test_plain_display_prints_every_few_generations_and_the_last() -> None:
     import io
 
+    from zeigler.coevolve import CoevolutionReport
     from zeigler.display import PlainDisplay
 
     s = io.StringIO()
@@ -375,6 +376,10 @@ def test_plain_display_prints_every_few_generations_and_the_last() -> None:
     d.start(0, 12)
     for g in range(1, 13):
         d.update(_report(g))  # type: ignore[arg-type]
+    # the run's end: the collaboration's closing generation, alone (Coevolution.finish)
+    closing = _report(12)
+    assert isinstance(closing, CoevolutionReport)
+    d.update(CoevolutionReport(12, (), closing.collaboration, None, 0.0))
     lines = s.getvalue().splitlines()
     assert [ln.split(":")[0] for ln in lines] == [
         "generation 0/12",
@@ -382,7 +387,8 @@ def test_plain_display_prints_every_few_generations_and_the_last() -> None:
         "generation 10/12",
         "generation 12/12",
     ]
-    assert "collaboration best 35.0 cr 30.0" in lines[-1] and "remaining" in lines[-1]
+    assert "collaboration best 35.0" in lines[-1] and "remaining" in lines[-1]
+    assert "solved" not in lines[-1] and "32 rules" in lines[-1]
 
 
 def test_live_display_draws_a_table_with_every_species() -> None:
@@ -397,7 +403,7 @@ def test_live_display_draws_a_table_with_every_species() -> None:
     d.message("stopping after this generation")
     d.stop()
     text = s.getvalue()
-    for word in ("avoider", "tracker", "collaboration", "best-so-far", "stopping"):
+    for word in ("avoider", "tracker", "collaboration", "best-so-far CR", "stopping"):
         assert word in text
     assert type(make_display(quiet=True)).__name__ == "QuietDisplay"
     assert type(make_display(quiet=False, stream=io.StringIO())).__name__ == "PlainDisplay"

@@ -140,7 +140,9 @@ def _racing_config(rc: Any, args: argparse.Namespace) -> Any:
         rc,
         screen_problems=screen,
         confirm_problems=confirm,
-        start_problems=min(rc.start_problems, screen + confirm),
+        start_problems=None
+        if rc.start_problems is None
+        else min(rc.start_problems, screen + confirm),
         episodes=rc.episodes if args.episodes is None else args.episodes,
     )
 
