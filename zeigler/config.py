@@ -48,6 +48,7 @@ class RacingConfig:
         proposals: candidate edits made per generation (before the race).
         episodes: episodes the race may run per generation (its budget; a candidate
             runs only on the problems where it decides otherwise than the incumbent).
+        entrants: most candidates that enter the race (the best in the entry order).
         stages: successive-halving stages; survivors halve after each.
         first_runs: changed problems each candidate runs on in the first stage; the
             number doubles with every stage.
@@ -57,7 +58,10 @@ class RacingConfig:
         min_changed: ... and its result differs from the incumbent's on at least this
             many confirmation problems.
         penalty: in the race's entry order, a problem the incumbent solves where the
-            candidate decides otherwise counts this much against the failed ones.
+            candidate decides otherwise counts this much against the failed ones; None:
+            the pool's failures per success, so that a change that touches problems at
+            random scores 0 and the score counts the failed problems it touches beyond
+            that.
         max_rules: no insertion beyond this many rules.
         tabu_generations: a finalist that was not accepted is not proposed again for
             this many generations while the incumbent stays (a retry would test it
@@ -70,26 +74,27 @@ class RacingConfig:
     fresh_problems: int = 60
     proposals: int = 300
     episodes: int = 4000
+    entrants: int = 1000
     stages: int = 6
     first_runs: int = 8
     finalists: int = 3
     accept_z: float = 2.0
     min_changed: int = 5
-    penalty: float = 0.5
+    penalty: float | None = None
     max_rules: int = 256
     tabu_generations: int = 10
 
     def __post_init__(self) -> None:
         for name in ("screen_problems", "confirm_problems", "proposals", "episodes"):
             _check_int(name, getattr(self, name), 1)
-        for name in ("stages", "first_runs", "finalists", "max_rules"):
+        for name in ("entrants", "stages", "first_runs", "finalists", "max_rules"):
             _check_int(name, getattr(self, name), 1)
         for name in ("fresh_problems", "min_changed", "tabu_generations"):
             _check_int(name, getattr(self, name), 0)
         check_accept_z("accept_z", self.accept_z)
         p = self.penalty
-        if isinstance(p, bool) or not isinstance(p, int | float) or not p >= 0:
-            raise ZeiglerError(f"penalty must be a number >= 0, not {p!r}")
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int | float) or not p >= 0):
+            raise ZeiglerError(f"penalty must be a number >= 0 or null, not {p!r}")
         if self.start_problems is not None:
             _check_int("start_problems", self.start_problems, 2)
 

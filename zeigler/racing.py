@@ -412,6 +412,10 @@ class Racer:
         rank = np.empty(n, dtype=np.int64)
         rank[self.rng.permutation(n)] = np.arange(n)  # the race's order of the problems
         failed = ~pool.success
+        penalty = rc.penalty
+        if penalty is None:  # failures per success: a random change of any size scores 0
+            solved = int(pool.success.sum())
+            penalty = (n - solved) / solved if solved else float(n)
         scored: list[tuple[float, int, _Candidate]] = []
         for k, p in enumerate(props):
             if self._tabu and _digest(p.edit) in self._tabu:
@@ -420,14 +424,14 @@ class Racer:
             if where.size == 0:
                 continue
             nf = int(failed[where].sum())
-            score = nf - rc.penalty * (where.size - nf)
+            score = nf - penalty * (where.size - nf)
             if isinstance(p.edit, Rebase):
                 score = math.inf  # offered sets always race
             order = where[np.argsort(rank[where], kind="stable")]
             scored.append((score, k, _Candidate(p, order)))
         scored.sort(key=lambda t: (-t[0], t[1]))
         ranked_c = [c for _, _, c in scored]
-        gen.alive = ranked_c[: self._entrants(ranked_c)]
+        gen.alive = ranked_c[: min(self._entrants(ranked_c), rc.entrants)]
         for c in gen.alive:
             c.rules = apply_edit(self._rules, c.proposal.edit)
         gen.entered = len(gen.alive)
