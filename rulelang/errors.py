@@ -12,11 +12,18 @@ from collections.abc import Sequence
 from typing import Any
 
 __all__ = [
+    "SHOWN_NAME",
+    "SHOWN_WIDTH",
     "ErrorList",
+    "InternalError",
+    "RuleLimitError",
     "RuleSemanticError",
     "RuleSyntaxError",
     "SourceError",
     "ZeiglerError",
+    "clip",
+    "excerpt",
+    "more_errors",
 ]
 
 
@@ -37,6 +44,18 @@ class ZeiglerError(Exception):
         return self.message
 
 
+class InternalError(RuntimeError):
+    """Raised when the toolkit itself is broken (e.g. its grammar cannot be loaded).
+
+    Never about the user's input, so deliberately not a :class:`ZeiglerError`: no
+    handler of user errors can report it as a problem in a file. The command line
+    says so and exits with :attr:`exit_code`.
+    """
+
+    #: EX_SOFTWARE of sysexits(3): an internal software error.
+    exit_code: int = 70
+
+
 class SourceError(ZeiglerError):
     """Raised for a problem at a position in a source file."""
 
@@ -50,12 +69,18 @@ class SourceError(ZeiglerError):
         source_line: str | None = None,
         expected: Sequence[str] = (),
         hint: str | None = None,
+        caret: int | None = None,
     ) -> None:
         super().__init__(message)
         self.file = file
         self.line = line
         self.column = column
+        if source_line is not None and caret is None:
+            source_line, caret = excerpt(source_line, 0, len(source_line), column)
+        #: The source line, or for a long one the part around the column (cut ends
+        #: marked ``…``); ``caret`` is the 1-based place of the caret in it.
         self.source_line = source_line
+        self.caret = column if caret is None else caret
         self.expected = tuple(expected)
         self.hint = hint
 
@@ -73,6 +98,7 @@ class SourceError(ZeiglerError):
                     "source_line": self.source_line,
                     "expected": self.expected,
                     "hint": self.hint,
+                    "caret": self.caret,
                 },
             ),
         )
@@ -89,7 +115,7 @@ class SourceError(ZeiglerError):
         if self.source_line is not None:
             text = self.source_line.rstrip("\r\n").expandtabs(1)
             out.append(f"    {text}")
-            out.append("    " + " " * max(self.column - 1, 0) + "^")
+            out.append("    " + " " * max(self.caret - 1, 0) + "^")
         if self.expected:
             out.append("  expected: " + ", ".join(self.expected))
         if self.hint:
@@ -107,19 +133,69 @@ class RuleSyntaxError(SourceError):
     """Raised when rule text does not follow the grammar."""
 
 
+class RuleLimitError(RuleSyntaxError):
+    """Raised when rule text exceeds one of the language's size limits (:mod:`rulelang.limits`)."""
+
+
 class RuleSemanticError(SourceError):
     """Raised when a well-formed rule breaks the schema (unknown name, off-grid value, …)."""
 
 
 class ErrorList(ZeiglerError):
-    """Raised with every error found in one file, when there is more than one to report."""
+    """Raised with the errors found in one file, when there is more than one to report.
 
-    def __init__(self, errors: Sequence[SourceError]) -> None:
+    ``errors`` are the first :data:`~rulelang.limits.MAX_ERRORS` by position at most;
+    ``total`` counts them all.
+    """
+
+    def __init__(self, errors: Sequence[SourceError], total: int | None = None) -> None:
         self.errors = tuple(errors)
+        self.total = len(self.errors) if total is None else max(total, len(self.errors))
         super().__init__("\n".join(str(e) for e in self.errors))
 
     def __reduce__(self) -> tuple[object, ...]:
-        return (type(self), (self.errors,))
+        return (type(self), (self.errors, self.total))
+
+    @property
+    def not_shown(self) -> int:
+        """Errors counted but not held (past the first ``MAX_ERRORS``)."""
+        return self.total - len(self.errors)
 
     def format(self) -> str:
-        return "\n".join(e.format() for e in self.errors)
+        out = [e.format() for e in self.errors]
+        if self.not_shown:
+            out.append(more_errors(self.errors[-1].file, self.not_shown))
+        return "\n".join(out)
+
+
+def more_errors(file: str, n: int) -> str:
+    """The line that stands for ``n`` errors of ``file`` not shown."""
+    return f"{file}: {n} more error{'' if n == 1 else 's'} not shown"
+
+
+#: Characters of a long source line shown around an error's column.
+SHOWN_WIDTH = 100
+#: Characters of a name or number quoted in a message.
+SHOWN_NAME = 40
+
+
+def clip(text: str, width: int = SHOWN_NAME) -> str:
+    """``text`` for a message: at most ``width`` characters, a cut end marked ``…``."""
+    return text if len(text) <= width else text[: width - 1] + "…"
+
+
+def excerpt(text: str, start: int, end: int, column: int) -> tuple[str, int]:
+    """The line ``text[start:end]`` as shown under an error at 1-based ``column``.
+
+    A line longer than :data:`SHOWN_WIDTH` (plus a little slack) is cut to that
+    many characters around the column, each cut end marked ``…``; only that part
+    of ``text`` is copied. Returns the shown text and the caret's 1-based column in it.
+    """
+    if end - start <= SHOWN_WIDTH + SHOWN_WIDTH // 5:
+        return text[start:end], column
+    at = start + max(column - 1, 0)
+    a = max(start, min(at - SHOWN_WIDTH // 2, end - SHOWN_WIDTH))
+    b = min(end, a + SHOWN_WIDTH)
+    head = "…" if a > start else ""
+    tail = "…" if b < end else ""
+    return head + text[a:b] + tail, at - a + 1 + len(head)

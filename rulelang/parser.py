@@ -1,272 +1,170 @@
-"""Parser of the rule language: Lark LALR grammar ``grammars/rule.lark`` to the AST (SPEC §1).
+"""Parser of the rule language: text to the checked AST, and every error of a file (SPEC §1).
 
-The parser is built once per process. It runs tree-less: Lark calls the
-transformer's methods while it parses, so no parse tree is built and none
-leaves this module. Lark's errors are translated here into
-:class:`~rulelang.errors.RuleSyntaxError` with readable expected tokens.
+The grammar (``rulelang/grammars/rule.lark``) and Lark's errors are handled in
+:mod:`rulelang.syntax`. Each rule is checked as soon as it is parsed and only the
+AST is kept (:class:`_Checker`), so memory follows the rules a file holds, not
+the positions of every token in it; errors are held up to
+:data:`~rulelang.limits.MAX_ERRORS` per file and the rest counted. :func:`check`
+reads a file in pieces that begin at a rule: each piece that fails to parse is
+read again rule by rule, so one syntax error costs one rule, not the file.
 """
 
 from __future__ import annotations
 
-import bisect
-import functools
-import itertools
 import re
-from collections.abc import Iterator, Sequence
+from array import array
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from lark import Lark, Token
-from lark.exceptions import LarkError, UnexpectedCharacters, UnexpectedInput, UnexpectedToken
-
-from rulelang.ast import (
-    RuleSet,
-)
-from rulelang.errors import RuleSyntaxError, SourceError, ZeiglerError
+from rulelang.ast import Rule, RuleSet
+from rulelang.errors import ErrorList, RuleSyntaxError, SourceError, ZeiglerError
+from rulelang.fastpath import fast_rule
+from rulelang.limits import MAX_FILE_BYTES
 from rulelang.printer import FileComments
 from rulelang.schema import Schema
-from rulelang.tokens import FIRST_LINE, FastLexer
-from rulelang.transform import FILE, Parsed, ToAst
-from rulelang.validate import (
-    SourceMap,
-    _check_all,
-    raise_errors,
+from rulelang.source import ErrorLog, PendingErrors, SourceText
+from rulelang.syntax import (
+    GRAMMAR_FILE,
+    GRAMMAR_PACKAGE,
+    KEYWORDS,
+    READABLE,
+    _lark,
+    _unmapped_rules,
+    bare_lark,
+    raw_parse,
 )
+from rulelang.transform import RuleItem, _assemble
+from rulelang.validate import SourceMap, _Names, _Reporter, check_header, check_rule
 
 __all__ = [
+    "GRAMMAR_FILE",
+    "GRAMMAR_PACKAGE",
     "KEYWORDS",
+    "READABLE",
+    "CheckResult",
+    "bare_lark",
     "check",
+    "check_text",
     "parse",
     "parse_file",
     "parse_with_comments",
     "read_text",
 ]
 
-#: The language's keywords (case-insensitive; never usable as names).
-KEYWORDS = frozenset(
-    {
-        "if",
-        "then",
-        "and",
-        "strength",
-        "is",
-        "species",
-        "task",
-        "sensor",
-        "action",
-        "step",
-        "nothing",
-    }
-)
-
-#: Grammar terminal name -> how an error message names it.
-READABLE = {
-    **{kw.upper(): f"'{kw}'" for kw in KEYWORDS},
-    "NAME": "a name",
-    "INT": "an integer",
-    "FLOAT": "a number",
-    "VALUE": "'['",
-    "ATOM": "'('",
-    "DOTDOT": "'..'",
-    "COMMA": "','",
-    "LPAR": "'('",
-    "RPAR": "')'",
-    "LSQB": "'['",
-    "RSQB": "']'",
-    "COMMENT": "a comment",
-    "WS": "white space",
-    "$END": "end of file",
-}
-
-_START_SYMBOLS = ["start", "header_part", "rules_part"]
-_MAX_ERRORS = 100
+# _lark and _unmapped_rules are re-exported for the parser's tests.
+_ = (_lark, _unmapped_rules)
 
 
-def _unmapped_rules(parser: Lark, transformer: object) -> list[str]:
-    """Grammar rules the transformer has no method for (they would build Lark trees)."""
-    names = {r.origin.name for r in parser.rules}
-    return sorted(
-        str(n) for n in names if not str(n).startswith("_") and not hasattr(transformer, str(n))
-    )
+@dataclass(frozen=True, slots=True)
+class CheckResult:
+    """What :func:`check_text` found in one file.
 
-
-def _lark_options() -> dict[str, Any]:
-    return {
-        "parser": "lalr",
-        "lexer": FastLexer,
-        "start": _START_SYMBOLS,
-        "maybe_placeholders": False,
-    }
-
-
-def bare_lark(*, fast_lexer: bool = False) -> Lark:
-    """The same grammar as a plain Lark LALR parser that builds trees (no AST, no checks).
-
-    Lark's own basic lexer unless ``fast_lexer``. Only for the benchmark's
-    reference figures (bench/parse.py).
+    Attributes:
+        errors: the first errors by position (at most ``MAX_ERRORS``).
+        total: how many errors there are in all.
+        rules: how many rules parsed (those in a piece with a syntax error do not count).
     """
-    options = _lark_options()
-    if not fast_lexer:
-        options["lexer"] = "basic"
-    return Lark.open_from_package("rulelang.grammars", "rule.lark", ("",), **options)
+
+    errors: tuple[SourceError, ...]
+    total: int
+    rules: int
+
+    @property
+    def not_shown(self) -> int:
+        return self.total - len(self.errors)
 
 
-@functools.cache
-def _lark() -> Lark:
-    """The process-wide parser, built on first use."""
-    transformer = ToAst()
-    parser = Lark.open_from_package(
-        "rulelang.grammars", "rule.lark", ("",), transformer=transformer, **_lark_options()
-    )
-    missing = _unmapped_rules(parser, transformer)
-    if missing:
-        raise RuntimeError(f"grammar rules without an AST mapping: {', '.join(missing)}")
-    return parser
+@dataclass(frozen=True, slots=True)
+class _Header:
+    """A file's header as its rules are checked against it."""
+
+    rule_set: RuleSet  # the header, no rules
+    names: _Names | None  # None: structure only (no schema, or bad declarations)
+    lines: tuple[int, ...]
 
 
-# ---------------------------------------------------------------------------
-# Error translation
+#: The header of a file whose header could not be parsed: rules are checked for structure.
+_NO_HEADER = _Header(RuleSet(()), None, ())
 
 
-def _lines(text: str) -> list[str]:
-    return [ln.rstrip("\r") for ln in text.split("\n")]
+class _Checker:
+    """A :class:`~rulelang.transform.RuleSink`: checks each rule as it is parsed.
 
+    The header is checked when the first rule comes (or when the parse ends, for a
+    piece without rules), unless a piece after the first is parsed with the header
+    found before. Errors go to ``log``; the checked rules are kept when ``keep``.
+    """
 
-def _describe_token(tok: Token) -> str:
-    if tok.type == "$END":
-        return "end of file"
-    if tok.type == "NAME":
-        return f"name {tok.value!r}"
-    if tok.type in ("INT", "FLOAT"):
-        return f"number {tok.value}"
-    if tok.value.lower() in KEYWORDS:
-        return f"keyword {tok.value!r}"
-    return repr(tok.value)
+    def __init__(
+        self,
+        file: str,
+        lines: SourceText,
+        schema: Schema | None,
+        log: PendingErrors,
+        *,
+        header: _Header | None = None,
+        keep: bool = False,
+        first_index: int = 0,
+    ) -> None:
+        self.schema = schema
+        self.source = SourceMap(file, lines, ())
+        self.reporter = _Reporter(self.source, log)
+        self.head = header
+        self.keep = keep
+        self.index = first_index
+        self.count = 0
+        self.rules: list[Rule] = []
+        self._items: list[Any] = []
 
+    def header(self, items: list[Any]) -> None:
+        self._items = items
 
-def _readable(names: Sequence[str] | set[str]) -> list[str]:
-    return sorted({READABLE.get(n, n.lower()) for n in names})
-
-
-_STRENGTH_RANGE = re.compile(r"strength\s+([+-]?\d+(?:\.\d+)?)\s*$", re.IGNORECASE)
-_AFTER_DOTS = re.compile(r"\.\.\s*(\d+)")
-
-
-def _end_position(text: str, tok: Token) -> tuple[int, int]:
-    if tok.end_line is not None and tok.end_column is not None and tok.start_pos is not None:
-        return tok.end_line, tok.end_column
-    return 1, 1
-
-
-def _translate(
-    e: UnexpectedInput, text: str, file: str, lines: Sequence[str] | None = None
-) -> RuleSyntaxError:
-    """A Lark error as a RuleSyntaxError (``lines``: the whole file's, when ``text`` is a piece)."""
-    if lines is None:
-        lines = _lines(text)
-
-    def src(line: int) -> str | None:
-        return lines[line - 1] if 1 <= line <= len(lines) else None
-
-    if isinstance(e, UnexpectedCharacters):
-        at = e.pos_in_stream if e.pos_in_stream is not None else -1
-        ch = text[at] if 0 <= at < len(text) else "?"
-        hint = None
-        if ch in "=:<>":
-            hint = "a condition is written (sensor is [value]) or (sensor is [low high])"
-        elif ch == ".":
-            hint = "ranges are written [low high] inside conditions"
-        return RuleSyntaxError(
-            f"unexpected character {ch!r}",
-            file=file,
-            line=e.line,
-            column=e.column,
-            source_line=src(e.line),
-            hint=hint,
-        )
-    if isinstance(e, UnexpectedToken):
-        tok: Token = e.token
-        expected = _readable(e.expected)
-        if tok.type == "$END":
-            line, column = _end_position(text, tok)
-            return RuleSyntaxError(
-                "unexpected end of file",
-                file=file,
-                line=line,
-                column=column,
-                source_line=src(line),
-                expected=expected,
+    def _header(self) -> _Header:
+        if self.head is None:
+            p = _assemble(self._items)
+            rep = _Reporter(
+                SourceMap(
+                    self.source.file, self.source.lines, (), p.sensors, p.actions, p.problems
+                ),
+                self.reporter.log,
             )
-        line, column = int(e.line), int(e.column)
-        message = f"unexpected {_describe_token(tok)}"
-        hint = None
-        if tok.type == "DOTDOT" and tok.start_pos is not None:
-            before = _STRENGTH_RANGE.search(text, 0, tok.start_pos)
-            if before and before.end() == tok.start_pos:
-                after = _AFTER_DOTS.match(text, tok.start_pos)
-                upper = after.group(1) if after else "…"
-                message = (
-                    f"strength must be a single number, not the range {before.group(1)}..{upper}"
-                )
-                hint = f"did you mean strength {before.group(1)}.{upper}?" if after else None
-        return RuleSyntaxError(
-            message,
-            file=file,
-            line=line,
-            column=column,
-            source_line=src(line),
-            expected=expected,
-            hint=hint,
-        )
-    line = int(getattr(e, "line", 1) or 1)
-    column = int(getattr(e, "column", 1) or 1)
-    return RuleSyntaxError(
-        f"syntax error: {e}", file=file, line=line, column=column, source_line=src(line)
-    )
+            names = check_header(p.rule_set, self.schema, rep)
+            self.head = _Header(p.rule_set, names, p.header_lines)
+        return self.head
+
+    def rule(self, item: RuleItem) -> None:
+        head = self._header()
+        rule, pos, bad = item
+        rep = self.reporter
+        for where in bad:
+            rep.add(where, "an action sets one value, not an interval")
+        checked = check_rule(self.index, rule, pos, head.names, rep)
+        self.index += 1
+        self.count += 1
+        if self.keep:
+            self.rules.append(checked)
+
+    def finish(self) -> _Header:
+        """The header (checked now if no rule came)."""
+        return self._header()
 
 
-def _raw_parse(
-    text: str,
-    file: str,
-    start: str = "start",
-    *,
-    first_line: int = 1,
-    lines: Sequence[str] | None = None,
-) -> Parsed:
-    """Syntax only: the AST and its positions, or a translated syntax error.
-
-    ``text`` may be a piece of a file that begins at the start of line
-    ``first_line``; ``lines`` are then the whole file's, for error messages.
-    """
-    file_token = FILE.set(file)
-    line_token = FIRST_LINE.set(first_line)
-    try:
-        result = _lark().parse(text, start=start)
-    except UnexpectedInput as e:
-        raise _translate(e, text, file, lines) from e
-    except LarkError as e:  # pragma: no cover - Lark's other errors are grammar bugs
-        raise RuleSyntaxError(f"syntax error: {e}", file=file, line=1, column=1) from e
-    finally:
-        FIRST_LINE.reset(line_token)
-        FILE.reset(file_token)
-    if not isinstance(result, Parsed):  # pragma: no cover - guarded by _unmapped_rules
-        raise RuntimeError(f"parser returned {type(result).__name__}, not an AST")
-    return result
+def _raise_log(log: ErrorLog) -> None:
+    """Raise the one error, or an ErrorList; nothing when the log is empty."""
+    if log.total == 1 and log.kept:
+        raise log.kept[0]
+    if log.total:
+        raise ErrorList(log.kept, log.total)
 
 
-def _source_map(parsed: Parsed, text: str, file: str) -> SourceMap:
-    return SourceMap(
-        file,
-        tuple(_lines(text)),
-        parsed.rules,
-        parsed.sensors,
-        parsed.actions,
-        parsed.problems,
-    )
-
-
-# ---------------------------------------------------------------------------
-# Public API
+def _parse_all(text: str, file: str, schema: Schema | None) -> tuple[RuleSet, _Header]:
+    """The whole text parsed and checked; raises the first syntax error, else its errors."""
+    reader = _Reader(text, file, schema, recover=False)
+    reader.run()
+    _raise_log(reader.log)
+    head = reader.head or _NO_HEADER
+    return head.rule_set.with_rules(reader.kept), head
 
 
 def parse(text: str, *, file: str = "<string>", schema: Schema | None = None) -> RuleSet:
@@ -277,14 +175,12 @@ def parse(text: str, *, file: str = "<string>", schema: Schema | None = None) ->
     returns the rules with aliases resolved to canonical names (SPEC D2).
 
     Raises:
-        RuleSyntaxError: at the first syntax error.
+        RuleSyntaxError: at the first syntax error (RuleLimitError: past a limit).
         RuleSemanticError: for a single structural or schema error.
-        ErrorList: listing every error, when there are several.
+        ErrorList: the first errors (at most ``MAX_ERRORS``) and their count, when
+            there are several.
     """
-    parsed = _raw_parse(text, file)
-    rs, errors = _check_all(parsed.rule_set, schema, _source_map(parsed, text, file))
-    raise_errors(errors)
-    return rs
+    return _parse_all(text, file, schema)[0]
 
 
 _COMMENT = re.compile(r"#([^\n]*)")
@@ -295,28 +191,22 @@ def _comment_text(raw: str) -> str:
     return body[1:] if body.startswith(" ") else body
 
 
-def _comments(text: str, parsed: Parsed) -> FileComments:
+def _comments(text: str, rules: tuple[Rule, ...], header_lines: tuple[int, ...]) -> FileComments:
     """Attach each comment to a place: preamble, the rule below (or around) it, trailer."""
     if "#" not in text:
         return FileComments()
-    rules = parsed.rule_set.rules
-    line_starts = [0]
-    line_starts.extend(m.end() for m in re.finditer("\n", text))
-    found = [
-        (bisect.bisect_right(line_starts, m.start()), _comment_text(m.group(1)))
-        for m in _COMMENT.finditer(text)
-    ]
+    lines = SourceText(text)
+    found = [(lines.line_of(m.start()), _comment_text(m.group(1))) for m in _COMMENT.finditer(text)]
     ranges = [(r.span.line, r.span.end_line) if r.span else (0, 0) for r in rules]
     # Comment-only lines right above the first rule belong to it; earlier ones,
     # and any on or before the last header line, are the file's preamble.
     first_block: set[int] = set()
     if ranges:
-        lines = _lines(text)
         ln = ranges[0][0] - 1
         while ln >= 1 and lines[ln - 1].lstrip().startswith("#"):
             first_block.add(ln)
             ln -= 1
-    last_header = max(parsed.header_lines, default=0)
+    last_header = max(header_lines, default=0)
     preamble: list[str] = []
     trailer: list[str] = []
     per_rule: dict[int, list[str]] = {}
@@ -345,112 +235,215 @@ def parse_with_comments(
     rule move above it when printed); comments above or among the header lines
     form the preamble; comments after the last rule the trailer.
     """
-    parsed = _raw_parse(text, file)
-    rs, errors = _check_all(parsed.rule_set, schema, _source_map(parsed, text, file))
-    raise_errors(errors)
-    return rs, _comments(text, parsed)
+    rs, head = _parse_all(text, file, schema)
+    return rs, _comments(text, rs.rules, head.lines)
 
 
+# ---------------------------------------------------------------------------
+# check(): every error of a file, piece by piece
+
+#: A rule begins on a line whose first word is ``if`` (never inside a valid rule:
+#: ``if`` is a keyword and a comment ends with its line).
 _RULE_START = re.compile(r"^[ \t]*if(?![A-Za-z0-9_])", re.IGNORECASE | re.MULTILINE)
+#: Characters of a run of rules Lark parses at once (a run holds whole rules, at least one).
+_PIECE = 1 << 16
 
 
-def _segments(text: str) -> Iterator[tuple[int, int]]:
-    starts = [m.start() for m in _RULE_START.finditer(text)]
-    bounds = [0, *starts, len(text)]
-    for a, b in itertools.pairwise(bounds):
-        if a != b or a == 0:
-            yield a, b
+def _rule_starts(text: str) -> array[int]:
+    """Where each stretch of the text begins: 0, then each line whose first word is ``if``."""
+    starts = array("q", [0])
+    starts.extend(m.start() for m in _RULE_START.finditer(text) if m.start() > 0)
+    return starts
 
 
-def _recover(
-    text: str, file: str, first: RuleSyntaxError, schema: Schema | None
-) -> list[SourceError]:
-    """After a syntax error: parse the header and each rule on its own, report all errors.
+def _at_next_rule(
+    e: RuleSyntaxError, message: str, text: str, lines: SourceText, at: int
+) -> RuleSyntaxError:
+    """``e``, an end of file where the next rule begins (offset ``at``), moved there."""
+    line = lines.line_of(at)
+    col = at - (text.rfind("\n", 0, at) + 1) + 1
+    shown = lines.excerpt(line, col)
+    return RuleSyntaxError(
+        message,
+        file=e.file,
+        line=line,
+        column=col,
+        source_line=shown[0] if shown else None,
+        caret=shown[1] if shown else None,
+        expected=e.expected,
+    )
 
-    A rule begins on a line whose first word is ``if``. Rules that parse are
-    still checked for structure and, when the header parsed, against the schema.
+
+class _Reader:
+    """Reads a file stretch by stretch (from one line starting with ``if`` to the next).
+
+    A stretch that holds one rule of the common shape is built directly
+    (:func:`rulelang.fastpath.fast_rule`); runs of other stretches go to Lark,
+    the first (the header) with the grammar's ``start``, the others with
+    ``rules_part``. In a valid file every stretch boundary is a rule boundary, so
+    this reads what one parse of the whole text reads. With ``recover`` (check), a
+    run with a syntax error is read again stretch by stretch and each failing
+    stretch reported; without, the first syntax error is raised, as one parse of
+    the whole text reports it.
     """
-    lines = _lines(text)
-    line_starts = [0]
-    line_starts.extend(m.end() for m in re.finditer("\n", text))
-    first_at = line_starts[min(first.line, len(line_starts)) - 1] + first.column - 1
-    errors: list[SourceError] = [first]
-    segs = list(_segments(text))
-    header: Parsed | None = None
-    header_ok = True
-    good: list[Parsed] = []
-    for n, (a, b) in enumerate(segs):
-        first_line = bisect.bisect_right(line_starts, a)
-        last = n + 1 == len(segs)
-        holds_first = a <= first_at < b or (last and first_at >= b)
+
+    def __init__(self, text: str, file: str, schema: Schema | None, *, recover: bool) -> None:
+        self.text = text
+        self.file = file
+        self.schema = schema
+        self.recover = recover
+        self.lines = SourceText(text)
+        self.log = ErrorLog()
+        self.head: _Header | None = None  # known after the first run
+        self.rules = 0
+        self.kept: list[Rule] = []
+        self._fast: tuple[_Checker, PendingErrors] | None = None
+        self._starts = _rule_starts(text)
+
+    def _end(self, k: int) -> int:
+        return self._starts[k] if k < len(self._starts) else len(self.text)
+
+    def _checker(self) -> tuple[_Checker, PendingErrors]:
+        pending = self.log.pending()
+        checker = _Checker(
+            self.file,
+            self.lines,
+            self.schema,
+            pending,
+            header=self.head,
+            keep=not self.recover,
+            first_index=self.rules,
+        )
+        return checker, pending
+
+    def _keep(self, checker: _Checker, pending: PendingErrors) -> None:
+        self.head = checker.finish()
+        self.log.commit(pending)
+        self.rules += checker.count
+        self.kept.extend(checker.rules)
+
+    def _flush_fast(self) -> None:
+        if self._fast is not None:
+            self._keep(*self._fast)
+            self._fast = None
+
+    def _fast_item(self, k: int) -> RuleItem | None:
+        a = self._starts[k]
+        return fast_rule(self.text[a : self._end(k + 1)], self.file, self.lines.line_of(a))
+
+    def _take(self, item: RuleItem) -> None:
+        if self._fast is None:
+            self._fast = self._checker()
+        self._fast[0].rule(item)
+
+    def _parse(self, a: int, b: int) -> tuple[_Checker, PendingErrors]:
+        """Parse and check ``text[a:b]``; raises its syntax error (nothing of it kept)."""
+        checker, pending = self._checker()
+        raw_parse(
+            self.text[a:b],
+            self.file,
+            "start" if a == 0 else "rules_part",
+            first_line=self.lines.line_of(a),
+            lines=self.lines,
+            sink=checker,
+        )
+        return checker, pending
+
+    def _run(self, i: int, j: int) -> None:
+        """Stretches ``i`` to ``j - 1`` through Lark."""
+        self._flush_fast()
+        a, b = self._starts[i], self._end(j)
         try:
-            p = _raw_parse(
-                text[a:b],
-                file,
-                "header_part" if n == 0 else "rules_part",
-                first_line=first_line,
-                lines=lines,
-            )
+            self._keep(*self._parse(a, b))
+            return
         except RuleSyntaxError as e:
-            header_ok = header_ok and n != 0
-            if holds_first:
-                continue
-            if e.message == "unexpected end of file" and not last:
-                line = bisect.bisect_right(line_starts, segs[n + 1][0])
-                col = len(lines[line - 1]) - len(lines[line - 1].lstrip(" \t")) + 1
-                e = RuleSyntaxError(
-                    "unexpected keyword 'if': the rule above is incomplete",
-                    file=file,
-                    line=line,
-                    column=col,
-                    source_line=lines[line - 1],
-                    expected=e.expected,
-                )
-            errors.append(e)
-            if len(errors) >= _MAX_ERRORS:
-                break
-            continue
-        if n == 0:
-            header = p
-        else:
-            good.append(p)
-    parts = ([header] if header is not None else []) + good
-    base = header.rule_set if header is not None else RuleSet(())
-    merged = Parsed(
-        base.with_rules(r for g in good for r in g.rule_set.rules),
-        tuple(pos for g in good for pos in g.rules),
-        header.sensors if header is not None else (),
-        header.actions if header is not None else (),
-        tuple(pr for g in parts for pr in g.problems),
-        (),
-    )
-    _, semantic = _check_all(
-        merged.rule_set, schema if header_ok else None, _source_map(merged, text, file)
-    )
-    errors.extend(semantic)
-    unique: dict[tuple[int, int], SourceError] = {}
-    for err in errors:  # the full parse's error first: it wins a tie
-        unique.setdefault((err.line, err.column), err)
-    return sorted(unique.values(), key=lambda x: (x.line, x.column))[:_MAX_ERRORS]
+            if not self.recover:
+                if e.message == "unexpected end of file" and b < len(self.text):
+                    # what one parse of the whole text says: the next rule's keyword
+                    start = _RULE_START.match(self.text, b)
+                    spelling = start.group().lstrip(" \t") if start else "if"
+                    raise _at_next_rule(
+                        e, f"unexpected keyword {spelling!r}", self.text, self.lines, b
+                    ) from None
+                raise
+            if j - i == 1:
+                self._failed(a, b, e)
+                return
+        for k in range(i, j):
+            a, b = self._starts[k], self._end(k + 1)
+            try:
+                self._keep(*self._parse(a, b))
+            except RuleSyntaxError as e:
+                self._failed(a, b, e)
+
+    def _failed(self, a: int, b: int, err: RuleSyntaxError) -> None:
+        """The syntax error of ``text[a:b]``; none of its rules count."""
+        if a == 0:  # the header cannot be trusted: check the rules for structure only
+            self.head = _NO_HEADER
+        if err.message == "unexpected end of file" and b < len(self.text):
+            err = _at_next_rule(
+                err,
+                "unexpected keyword 'if': the rule above is incomplete",
+                self.text,
+                self.lines,
+                b,
+            )
+        self.log.add(err)
+
+    def run(self) -> None:
+        n = len(self._starts)
+        i = 0
+        while i < n:
+            if i > 0:
+                item = self._fast_item(i)
+                if item is not None:
+                    self._take(item)
+                    i += 1
+                    continue
+            j, after = i + 1, None
+            while j < n and self._starts[j] - self._starts[i] < _PIECE:
+                after = self._fast_item(j)
+                if after is not None:
+                    break
+                j += 1
+            self._run(i, j)
+            if after is not None:
+                self._take(after)
+                j += 1
+            i = j
+        self._flush_fast()
+
+
+def check_text(text: str, *, file: str = "<string>", schema: Schema | None = None) -> CheckResult:
+    """Every error in ``text`` (the first ``MAX_ERRORS`` by position, and their count), and
+    the number of rules.
+
+    Syntax errors are recovered from at the next rule (a line whose first word is
+    ``if``); the rules that parse are checked for structure and, when the header
+    parsed, against the schema. Time and memory grow with the text's length
+    alone (docs/language.md §1, "Limits").
+    """
+    reader = _Reader(text, file, schema, recover=True)
+    reader.run()
+    return CheckResult(tuple(reader.log.kept), reader.log.total, reader.rules)
 
 
 def check(text: str, *, file: str = "<string>", schema: Schema | None = None) -> list[SourceError]:
-    """Every error in ``text``: syntax errors (recovering at the next rule) and semantic ones.
-
-    Returns an empty list for a valid file.
-    """
-    try:
-        parsed = _raw_parse(text, file)
-    except RuleSyntaxError as first:
-        return _recover(text, file, first, schema)
-    return _check_all(parsed.rule_set, schema, _source_map(parsed, text, file))[1]
+    """Every error in ``text`` (at most ``MAX_ERRORS``, by position; :func:`check_text`
+    also counts the rest). Returns an empty list for a valid file."""
+    return list(check_text(text, file=file, schema=schema).errors)
 
 
 def read_text(path: str | Path) -> str:
-    """The text of a rule file; a problem reading it is a :class:`ZeiglerError` naming the file."""
+    """The text of a rule file; a problem reading it is a :class:`ZeiglerError` naming the file.
+
+    At most :data:`~rulelang.limits.MAX_FILE_BYTES` are read (a device or a pipe
+    that never ends is refused too).
+    """
     p = Path(path)
     try:
-        data = p.read_bytes()
+        with open(p, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ZeiglerError(f"{p}: no such file") from None
     except IsADirectoryError:
@@ -459,6 +452,10 @@ def read_text(path: str | Path) -> str:
         raise ZeiglerError(f"{p}: permission denied") from None
     except OSError as e:
         raise ZeiglerError(f"{p}: cannot read: {e.strerror or e}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ZeiglerError(
+            f"{p}: larger than {MAX_FILE_BYTES // 2**20} MB, the most a rule file may hold"
+        )
     if b"\x00" in data:
         raise ZeiglerError(f"{p}: binary file (contains NUL bytes), not a rule file")
     try:

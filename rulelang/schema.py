@@ -42,8 +42,8 @@ class Domain:
         if len(vs) == 1:
             return cls(vs[0], vs[0], 1)
         step = vs[1] - vs[0]
-        grid = list(range(vs[0], vs[-1] + 1, step))
-        if grid == vs:
+        grid = range(vs[0], vs[-1] + 1, step)
+        if len(grid) == len(vs) and all(a == b for a, b in zip(grid, vs, strict=True)):
             return cls(vs[0], vs[-1], step)
         # Irregular: smallest grid prefix plus extras.
         return cls(vs[0], vs[0], 1, tuple(vs[1:]))
@@ -144,6 +144,11 @@ class Schema:
         """A "did you mean" candidate for an unknown name, or None."""
         pool = list(self.action_names if actions else self.sensor_names)
         pool += [a for a, c in self.aliases.items() if c in pool]
+        # A similarity of 0.6 needs the lengths within a factor 7/3 (ratio = 2M / (a + b)
+        # with M <= the shorter): a much longer name is nobody's near miss.
+        longest = max((len(p) for p in pool), default=0)
+        if 3 * len(name) > 7 * longest:
+            return None
         close = difflib.get_close_matches(name, pool, n=1, cutoff=0.6)
         return close[0] if close else None
 

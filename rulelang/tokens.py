@@ -11,10 +11,29 @@ from lark.common import LexerConf
 from lark.exceptions import UnexpectedCharacters
 from lark.lexer import Lexer, PatternRE, PatternStr
 
+from rulelang.errors import clip
+from rulelang.limits import MAX_INT_DIGITS, LimitExceeded
+
 __all__ = ["FIRST_LINE", "FastLexer"]
 
 #: The line number the lexer starts counting at (a piece of a file, in check()'s recovery).
 FIRST_LINE: contextvars.ContextVar[int] = contextvars.ContextVar("rulelang_line", default=1)
+
+#: Terminals that hold integers, and an integer too long for the language (not part of a name).
+_WITH_INTEGERS = frozenset({"INT", "ATOM", "VALUE"})
+_LONG_INTEGER = re.compile(rf"(?<![A-Za-z0-9_])[0-9]{{{MAX_INT_DIGITS + 1},}}")
+
+
+def _too_long(value: str, line: int, col: int) -> None:
+    """Raise LimitExceeded at an integer of ``value`` with more than MAX_INT_DIGITS digits."""
+    m = _LONG_INTEGER.search(value)
+    if m is not None:
+        raise LimitExceeded(
+            f"the integer {clip(m.group())} has {len(m.group())} digits; "
+            f"numbers have at most {MAX_INT_DIGITS}",
+            line,
+            col + m.start(),
+        )
 
 
 class FastLexer(Lexer):
@@ -77,6 +96,8 @@ class FastLexer(Lexer):
             if kind == "NAME":
                 kind = keywords.get(value.lower(), "NAME")
             col = start - line_start + 1
+            if len(value) > MAX_INT_DIGITS and kind in _WITH_INTEGERS:
+                _too_long(value, line, col)
             yield Token(kind, value, start, line, col, line, col + len(value), pos)  # type: ignore[arg-type]
         if pos != len(data):
             raise UnexpectedCharacters(data, pos, line, pos - line_start + 1, allowed=self.allowed)

@@ -10,7 +10,7 @@ import contextvars
 import functools
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 from lark import Token, Transformer, Tree
 
@@ -26,6 +26,14 @@ from rulelang.ast import (
     Span,
     natural_key,
 )
+from rulelang.limits import (
+    MAX_ACTION_VALUES,
+    MAX_CONDITIONS,
+    MAX_HEADER_ITEMS,
+    MAX_SETTINGS,
+    MAX_STEPS,
+    LimitExceeded,
+)
 from rulelang.validate import (
     ActionPos,
     ConditionPlace,
@@ -40,7 +48,28 @@ from rulelang.validate import (
 #: The file name spans are built with; set around each parse (the parser is shared).
 FILE: contextvars.ContextVar[str] = contextvars.ContextVar("rulelang_file", default="<string>")
 
-__all__ = ["FILE", "Parsed", "ToAst"]
+__all__ = ["FILE", "SINK", "Parsed", "RuleItem", "RuleSink", "ToAst"]
+
+#: One parsed rule: the rule, where its parts are, and its action values written as intervals.
+RuleItem = tuple[Rule, RulePos, list[Located]]
+
+
+class RuleSink(Protocol):
+    """Takes each rule as soon as it is parsed, so a parse need not hold them all."""
+
+    def header(self, items: list[Any]) -> None:
+        """The list the header's items are parsed into (complete when the first rule
+        comes, or when the parse ends)."""
+
+    def rule(self, item: RuleItem) -> None:
+        """One rule of the text, in order."""
+
+
+#: Where rules go during a parse (set around it by :func:`rulelang.syntax.raw_parse`);
+#: None: into the :class:`Parsed` result.
+SINK: contextvars.ContextVar[RuleSink | None] = contextvars.ContextVar(
+    "rulelang_sink", default=None
+)
 
 
 def _span(first: Token, last: Token) -> Span:
@@ -144,13 +173,54 @@ class ToAst(Transformer[Token, Any]):
             return int(t), int(t), t, t
         return int(c[1]), int(c[2]), c[1], c[2]
 
-    def _append(self, c: list[Any]) -> list[Any]:
+    # Lists are built by appending (left-recursive grammar rules); each has a limit
+    # (rulelang.limits), checked as it grows, so no list outgrows it in memory.
+
+    def header_items(self, c: list[Any]) -> list[Any]:
         if not c:
-            return []
+            items: list[Any] = []
+            sink = SINK.get()
+            if sink is not None:
+                sink.header(items)
+            return items
+        if len(c[0]) >= MAX_HEADER_ITEMS:
+            _over(c[1][1], f"more than {MAX_HEADER_ITEMS} header lines in one file")
         c[0].append(c[1])
         return c[0]
 
-    header_items = rules = conditions = settings = sequels = _append
+    def rules(self, c: list[Any]) -> list[Any]:
+        if not c:
+            return []
+        sink = SINK.get()
+        if sink is None:
+            c[0].append(c[1])
+        else:
+            sink.rule(c[1])
+        return c[0]
+
+    def conditions(self, c: list[Any]) -> list[Any]:
+        if not c:
+            return []
+        if len(c[0]) >= MAX_CONDITIONS:
+            _over(c[1][0].span, f"more than {MAX_CONDITIONS} conditions in one rule")
+        c[0].append(c[1])
+        return c[0]
+
+    def settings(self, c: list[Any]) -> list[Any]:
+        if not c:
+            return []
+        if len(c[0]) >= MAX_SETTINGS:
+            _over(c[1][0].span, f"more than {MAX_SETTINGS} settings in one action")
+        c[0].append(c[1])
+        return c[0]
+
+    def sequels(self, c: list[Any]) -> list[Any]:
+        if not c:
+            return []
+        if len(c[0]) + 1 >= MAX_STEPS:
+            _over(c[1][0].span, f"more than {MAX_STEPS} steps in one action sequence")
+        c[0].append(c[1])
+        return c[0]
 
     def condition(self, c: list[Any]) -> tuple[Condition, ConditionPlace]:
         if len(c) == 1:
@@ -244,9 +314,20 @@ class ToAst(Transformer[Token, Any]):
             rest = rest[2:]
         return "sensor", name, SensorDecl(str(name), lo, hi, step, nothing, _span(c[0], c[-1]))
 
-    def action_decl(self, c: list[Token]) -> tuple[str, Token, ActionDecl]:
-        values = tuple(int(t) for t in c[2:] if t.type == "INT")
-        return "action", c[1], ActionDecl(str(c[1]), values, _span(c[0], c[-1]))
+    # action_values: INT | action_values COMMA? INT  -> [values, last token]
+    def action_values(self, c: list[Any]) -> list[Any]:
+        if len(c) == 1:
+            return [[int(c[0])], c[0]]
+        acc, last = c[0], c[-1]
+        if len(acc[0]) >= MAX_ACTION_VALUES:
+            _over(last, f"more than {MAX_ACTION_VALUES} values in one action declaration")
+        acc[0].append(int(last))
+        acc[1] = last
+        return acc
+
+    def action_decl(self, c: list[Any]) -> tuple[str, Token, ActionDecl]:
+        values, last = c[2]
+        return "action", c[1], ActionDecl(str(c[1]), tuple(values), _span(c[0], last))
 
     def header_item(self, c: list[Any]) -> Any:
         return c[0]
@@ -259,6 +340,16 @@ class ToAst(Transformer[Token, Any]):
 
     def rules_part(self, c: list[Any]) -> Parsed:
         return _assemble(c[0])
+
+
+def _over(where: Any, message: str) -> None:
+    """Stop the parse: ``message`` at ``where`` (a token or a span)."""
+    raise LimitExceeded(
+        message,
+        int(where.line or 1),
+        int(where.column or 1),
+        hint="the limits are listed in docs/language.md §1 (Limits)",
+    )
 
 
 def _assemble(items: list[Any]) -> Parsed:

@@ -17,14 +17,17 @@ a rule set built in code has none, and its errors name the rule by number.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 from rulelang.ast import Action, ActionDecl, Condition, Rule, RuleSet, SensorDecl, Setting
-from rulelang.errors import ErrorList, RuleSemanticError, SourceError
+from rulelang.errors import ErrorList, RuleSemanticError, SourceError, clip
+from rulelang.limits import MAX_ACTION_VALUES, MAX_DOMAIN_VALUES
 from rulelang.schema import Domain, Schema, Variable
+from rulelang.source import PendingErrors, line_excerpt
 
 __all__ = [
     "SourceMap",
@@ -117,7 +120,7 @@ class SourceMap:
     """
 
     file: str
-    lines: tuple[str, ...]
+    lines: Sequence[str]
     rules: tuple[RulePos, ...]
     sensors: tuple[Located, ...] = ()
     actions: tuple[Located, ...] = ()
@@ -128,55 +131,100 @@ class SourceMap:
             return self.lines[line - 1]
         return None
 
+    def excerpt(self, line: int, column: int) -> tuple[str, int] | None:
+        """The line as an error shows it, and the caret's column (rulelang.errors.excerpt)."""
+        return line_excerpt(self.lines, line, column)
+
+
+def domain_size(domain: Domain) -> int:
+    """How many values ``domain`` has, counted without listing them."""
+    grid = (domain.hi - domain.lo) // domain.step + 1
+    return grid + sum(
+        1 for v in set(domain.extra) if v not in range(domain.lo, domain.hi + 1, domain.step)
+    )
+
 
 def describe_domain(domain: Domain) -> str:
     """The domain for a message: all values when few (``-5, 0, 5``), else its range."""
-    values = domain.values
-    if len(values) <= 12:
-        return ", ".join(str(v) for v in values)
+    if domain_size(domain) <= 12:
+        return ", ".join(str(v) for v in domain.values)
     return domain.describe()
 
 
 def _nearest(domain: Domain, value: int) -> str:
-    values = domain.values
-    best = min(values, key=lambda v: (abs(v - value), v))
-    twins = [v for v in values if abs(v - value) == abs(best - value)]
-    return " or ".join(str(v) for v in twins)
+    """The allowed values nearest ``value`` (two when it lies halfway), found without
+    listing the domain."""
+    lo, hi, step = domain.lo, domain.hi, domain.step
+    k = min(max((value - lo) // step, 0), (hi - lo) // step)
+    candidates = {lo + k * step, min(lo + (k + 1) * step, hi - (hi - lo) % step), *domain.extra}
+    best = min(abs(v - value) for v in candidates)
+    return " or ".join(str(v) for v in sorted(v for v in candidates if abs(v - value) == best))
+
+
+#: A hint, or what computes it (only for an error that is kept: "did you mean" is dear).
+Hint = str | Callable[[], str | None] | None
+#: Where an error is, or what finds it (a position inside a token is worked out by a regex,
+#: wanted only when there is an error).
+Where = Located | Callable[[], Located | None] | None
 
 
 class _Reporter:
-    """Collects errors for one rule set, locating them through the source map."""
+    """Collects errors for one rule set, locating them through the source map.
 
-    def __init__(self, source: SourceMap | None) -> None:
+    With a ``log`` (:class:`~rulelang.source.PendingErrors`) the errors go there,
+    and one the log would not hold is only counted, never built.
+    """
+
+    def __init__(self, source: SourceMap | None, log: PendingErrors | None = None) -> None:
         self.source = source
+        self.log = log
         self.errors: list[SourceError] = []
 
     def add(
         self,
-        where: Located | None,
+        where: Where,
         message: str,
         *,
         rule_index: int | None = None,
-        hint: str | None = None,
+        hint: Hint = None,
     ) -> None:
         src = self.source
+        log = self.log
+        if callable(where):
+            where = where()
         if where is not None and src is not None:
             line, column = where.line or 0, where.column or 0
-            self.errors.append(
-                RuleSemanticError(
-                    message,
-                    file=src.file,
-                    line=line,
-                    column=column,
-                    source_line=src.line_text(line),
-                    hint=hint,
-                )
+            if log is not None and not log.wants(line, column):
+                log.count()
+                return
+            shown = src.excerpt(line, column)
+            err = RuleSemanticError(
+                message,
+                file=src.file,
+                line=line,
+                column=column,
+                source_line=shown[0] if shown else None,
+                caret=shown[1] if shown else None,
+                hint=hint() if callable(hint) else hint,
             )
-            return
-        prefix = f"rule {rule_index + 1}: " if rule_index is not None else ""
-        self.errors.append(
-            RuleSemanticError(prefix + message, file="<rules>", line=0, column=0, hint=hint)
-        )
+        else:
+            prefix = f"rule {rule_index + 1}: " if rule_index is not None else ""
+            err = RuleSemanticError(
+                prefix + message,
+                file="<rules>",
+                line=0,
+                column=0,
+                hint=hint() if callable(hint) else hint,
+            )
+        if log is None:
+            self.errors.append(err)
+        else:
+            log.add(err)
+
+
+def _at(place: object, part: str) -> Where:
+    """Where ``part`` of ``place`` is, worked out only if an error needs it."""
+    return None if place is None else functools.partial(getattr, place, part)
 
 
 def _rule_located(rule: Rule, src_rule: RulePos | None) -> Located | None:
@@ -194,27 +242,40 @@ def _check_declarations(rule_set: RuleSet, rep: _Reporter) -> bool:
     seen: set[str] = set()
     for i, d in enumerate(rule_set.sensors):
         at = src.sensors[i] if src is not None and i < len(src.sensors) else None
+        name = clip(d.name)
         if d.name in seen:
-            rep.add(at, f"{d.name} is declared twice")
+            rep.add(at, f"{name} is declared twice")
             ok = False
         seen.add(d.name)
         if d.lo > d.hi:
-            rep.add(at, f"sensor {d.name}: empty range {d.lo}..{d.hi} (low end above high end)")
+            rep.add(at, f"sensor {name}: empty range {d.lo}..{d.hi} (low end above high end)")
             ok = False
         if d.step <= 0:
-            rep.add(at, f"sensor {d.name}: step must be positive, not {d.step}")
+            rep.add(at, f"sensor {name}: step must be positive, not {d.step}")
+            ok = False
+        elif d.lo <= d.hi and (d.hi - d.lo) // d.step + 1 > MAX_DOMAIN_VALUES:
+            rep.add(
+                at,
+                f"sensor {name}: {(d.hi - d.lo) // d.step + 1} values "
+                f"({d.lo}..{d.hi} step {d.step}); a sensor has at most {MAX_DOMAIN_VALUES}",
+                hint="use a coarser step",
+            )
             ok = False
     for i, a in enumerate(rule_set.actions):
         at = src.actions[i] if src is not None and i < len(src.actions) else None
+        name = clip(a.name)
         if a.name in seen:
-            rep.add(at, f"{a.name} is declared twice")
+            rep.add(at, f"{name} is declared twice")
             ok = False
         seen.add(a.name)
         if not a.values:
-            rep.add(at, f"action {a.name}: no values given")
+            rep.add(at, f"action {name}: no values given")
+            ok = False
+        elif len(a.values) > MAX_ACTION_VALUES:
+            rep.add(at, f"action {name}: more than {MAX_ACTION_VALUES} values")
             ok = False
         elif len(set(a.values)) != len(a.values):
-            rep.add(at, f"action {a.name}: a value is listed twice")
+            rep.add(at, f"action {name}: a value is listed twice")
             ok = False
     return ok
 
@@ -229,27 +290,27 @@ class _Names:
         self.aliases = dict(schema.aliases)
 
     def resolve(
-        self, name: str, *, action: bool, rep: _Reporter, where: Located | None, index: int
+        self, name: str, *, action: bool, rep: _Reporter, where: Where, index: int
     ) -> tuple[str, Variable | None]:
         """The canonical name (SPEC D2 aliases) and its variable; an unknown name is reported."""
         canon = self.aliases.get(name, name)
         var = (self.actions if action else self.sensors).get(canon)
         if var is None:
-            hint = self.schema.suggest(name, actions=action)
+            schema = self.schema
+
+            def hint() -> str | None:
+                best = schema.suggest(name, actions=action)
+                return f"did you mean {best}?" if best else None
+
             kind = "action variable" if action else "sensor"
-            rep.add(
-                where,
-                f"unknown {kind} {name}",
-                rule_index=index,
-                hint=f"did you mean {hint}?" if hint else None,
-            )
+            rep.add(where, f"unknown {kind} {clip(name)}", rule_index=index, hint=hint)
             return name, None
         return canon, var
 
 
 def _check_value(
     rep: _Reporter,
-    where: Located | None,
+    where: Where,
     var: Variable,
     value: int,
     rule_index: int,
@@ -260,9 +321,9 @@ def _check_value(
     what = "out of range" if value < dom.min or value > dom.max else "not on the grid"
     rep.add(
         where,
-        f"{value} is {what} for {var.name} (allowed: {describe_domain(dom)})",
+        f"{value} is {what} for {clip(var.name)} (allowed: {describe_domain(dom)})",
         rule_index=rule_index,
-        hint=f"nearest allowed value: {_nearest(dom, value)}",
+        hint=lambda: f"nearest allowed value: {_nearest(dom, value)}",
     )
 
 
@@ -284,7 +345,11 @@ def _check_rule(
         var: Variable | None = None
         if names is not None:
             canon, var = names.resolve(
-                name, action=False, rep=rep, where=cpos.name if cpos else None, index=index
+                name,
+                action=False,
+                rep=rep,
+                where=_at(cpos, "name"),
+                index=index,
             )
             if canon != name:
                 name = canon
@@ -292,22 +357,22 @@ def _check_rule(
                 changed = True
         if name in seen:
             rep.add(
-                cpos.name if cpos else None,
-                f"sensor {name} appears twice in this rule",
+                _at(cpos, "name"),
+                f"sensor {clip(name)} appears twice in this rule",
                 rule_index=index,
             )
         seen[name] = cond
         if cond.lo > cond.hi:
             rep.add(
-                cpos.lo if cpos else None,
-                f"empty interval [{cond.lo} {cond.hi}] for {name}: "
+                _at(cpos, "lo"),
+                f"empty interval [{cond.lo} {cond.hi}] for {clip(name)}: "
                 "the low end exceeds the high end",
                 rule_index=index,
             )
         if var is not None:
-            _check_value(rep, cpos.lo if cpos else None, var, cond.lo, index)
+            _check_value(rep, _at(cpos, "lo"), var, cond.lo, index)
             if cond.hi != cond.lo:
-                _check_value(rep, cpos.hi if cpos else None, var, cond.hi, index)
+                _check_value(rep, _at(cpos, "hi"), var, cond.hi, index)
         conditions.append(cond)
 
     # Actions.
@@ -332,7 +397,11 @@ def _check_rule(
             avar: Variable | None = None
             if names is not None:
                 canon, avar = names.resolve(
-                    vname, action=True, rep=rep, where=spos.name if spos else None, index=index
+                    vname,
+                    action=True,
+                    rep=rep,
+                    where=_at(spos, "name"),
+                    index=index,
                 )
                 if canon != vname:
                     vname = canon
@@ -340,13 +409,13 @@ def _check_rule(
                     act_changed = True
             if vname in used:
                 rep.add(
-                    spos.name if spos else None,
-                    f"variable {vname} is set twice in one action",
+                    _at(spos, "name"),
+                    f"variable {clip(vname)} is set twice in one action",
                     rule_index=index,
                 )
             used.add(vname)
             if avar is not None:
-                _check_value(rep, spos.value if spos else None, avar, st.value, index)
+                _check_value(rep, _at(spos, "value"), avar, st.value, index)
             settings.append(st)
         if act_changed:
             act = Action(tuple(settings), act.span)
@@ -364,20 +433,36 @@ def _check_rule(
     return Rule(tuple(conditions), tuple(actions), rule.strength, rule.span)
 
 
-def _check_all(
-    rule_set: RuleSet, schema: Schema | None, source: SourceMap | None
-) -> tuple[RuleSet, list[SourceError]]:
-    rep = _Reporter(source)
+def check_header(rule_set: RuleSet, schema: Schema | None, rep: _Reporter) -> _Names | None:
+    """Report the source map's problems and bad declarations; the names rules are
+    checked against (None: structure only, without a schema or with bad declarations)."""
+    source = rep.source
     if source is not None:
         for where, message in source.problems:
             rep.add(where, message)
     decls_ok = _check_declarations(rule_set, rep)
-    names: _Names | None = None
-    if schema is not None and decls_ok:
-        try:
-            names = _Names(schema_for(rule_set, schema))
-        except RuleSemanticError as e:
-            rep.add(_decl_position(rule_set, source, e), e.message, hint=e.hint)
+    if schema is None or not decls_ok:
+        return None
+    try:
+        return _Names(schema_for(rule_set, schema))
+    except RuleSemanticError as e:
+        rep.add(_decl_position(rule_set, source, e), e.message, hint=e.hint)
+        return None
+
+
+def check_rule(
+    index: int, rule: Rule, src_rule: RulePos | None, names: _Names | None, rep: _Reporter
+) -> Rule:
+    """Check one rule (``index``: its place in the file, for messages without a position);
+    returns it with aliases resolved."""
+    return _check_rule(index, rule, src_rule, names, rep)
+
+
+def _check_all(
+    rule_set: RuleSet, schema: Schema | None, source: SourceMap | None
+) -> tuple[RuleSet, list[SourceError]]:
+    rep = _Reporter(source)
+    names = check_header(rule_set, schema, rep)
     rules: list[Rule] = []
     changed = False
     src_rules = source.rules if source is not None else None

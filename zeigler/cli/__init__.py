@@ -13,7 +13,7 @@ from typing import Any
 
 from robotsim.config import SimConfigError
 from robotsim.render import RenderError
-from rulelang.errors import ZeiglerError
+from rulelang.errors import InternalError, ZeiglerError
 
 __all__ = ["main"]
 
@@ -41,10 +41,22 @@ class _Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
 
 
+def version() -> str:
+    """The installed distribution's version (pyproject.toml), or why there is none."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version("zeigler")
+    except PackageNotFoundError:
+        return "unknown (not installed: run from a source tree)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="zeigler", description="Evolvable rule systems: check, run and evolve rule files."
     )
+    parser.add_argument("--version", action="version", version=f"zeigler {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name, modname in COMMANDS.items():
@@ -65,6 +77,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args._run(args))
     except ZeiglerError as e:
         print(e.format(), file=sys.stderr)
+        return e.exit_code
+    except InternalError as e:  # the toolkit is broken, not the user's input
+        print(
+            f"zeigler {args.command}: internal error: {e}\n"
+            "  this is a fault of the installed zeigler, not of your files",
+            file=sys.stderr,
+        )
         return e.exit_code
     except (SimConfigError, RenderError) as e:  # robotsim knows nothing of ZeiglerError
         print(f"zeigler {args.command}: {e}", file=sys.stderr)

@@ -2,8 +2,9 @@
 
 Files are checked against the robot's schema (SPEC §2) unless they declare
 their own sensors and actions. A file ending in ``.table`` is read as the
-dissertation's rule table (rulelang.table). Exit 0 when every file is valid,
-else 2; never a traceback.
+dissertation's rule table (rulelang.table). At most ``MAX_ERRORS`` errors are
+printed per file, then how many more there are. Exit 0 when every file is
+valid, else 2; never a traceback.
 """
 
 from __future__ import annotations
@@ -12,8 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from rulelang.errors import ErrorList, SourceError, ZeiglerError
-from rulelang.parser import check, parse, read_text
+from rulelang.errors import ErrorList, SourceError, ZeiglerError, more_errors
+from rulelang.parser import check_text, read_text
 from rulelang.schema import Schema
 from rulelang.table import read_table
 from zeigler.robot_schema import robot_schema
@@ -32,30 +33,31 @@ def is_table(path: str | Path) -> bool:
     return Path(path).suffix == ".table"
 
 
-def file_errors(path: str, schema: Schema) -> tuple[list[str], int]:
-    """The formatted errors of one file, and its number of rules (0 when unreadable)."""
+def file_errors(path: str, schema: Schema) -> tuple[list[str], int, int]:
+    """The formatted errors of one file (at most ``MAX_ERRORS``), how many there are in
+    all, and its number of rules (0 when it has errors)."""
     try:
         text = read_text(path)
     except ZeiglerError as e:
-        return [e.format()], 0
+        return [e.format()], 1, 0
     if not text.strip():
-        return [f"{path}:1:1: empty file: no rules"], 0
+        return [f"{path}:1:1: empty file: no rules"], 1, 0
     if is_table(path):
         try:
             table = read_table(text, schema, file=path)
         except ErrorList as e:
-            return [err.format() for err in e.errors], 0
+            return [err.format() for err in e.errors], e.total, 0
         except SourceError as e:
-            return [e.format()], 0
+            return [e.format()], 1, 0
         n = len(table.rule_set)
     else:
-        errors = check(text, file=path, schema=schema)
-        if errors:
-            return [e.format() for e in errors], 0
-        n = len(parse(text, file=path))
+        found = check_text(text, file=path, schema=schema)
+        if found.total:
+            return [e.format() for e in found.errors], found.total, 0
+        n = found.rules
     if n == 0:
-        return [f"{path}:1:1: no rules in file"], 0
-    return [], n
+        return [f"{path}:1:1: no rules in file"], 1, 0
+    return [], 0, n
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,19 +65,21 @@ def run(args: argparse.Namespace) -> int:
     failed = 0
     n_errors = 0
     for path in args.files:
-        messages, n_rules = file_errors(path, schema)
+        messages, total, n_rules = file_errors(path, schema)
         if messages:
             failed += 1
-            n_errors += len(messages)
+            n_errors += total
             for m in messages:
                 print(m)
+            if total > len(messages):
+                print(more_errors(path, total - len(messages)))
         elif not args.quiet:
             print(f"{path}: ok ({n_rules} rule{'s' if n_rules != 1 else ''})")
-    total = len(args.files)
+    total_files = len(args.files)
     if failed:
         print(
-            f"{n_errors} error{'s' if n_errors != 1 else ''} in {failed} of {total} "
-            f"file{'s' if total != 1 else ''}",
+            f"{n_errors} error{'s' if n_errors != 1 else ''} in {failed} of {total_files} "
+            f"file{'s' if total_files != 1 else ''}",
             file=sys.stderr,
         )
         return 2

@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 
 from rulelang.errors import ErrorList, ZeiglerError
-from rulelang.parser import check, parse_with_comments, read_text
+from rulelang.parser import check_text, parse_with_comments, read_text
 from rulelang.printer import format_rule_set
 from rulelang.schema import Schema
 from rulelang.table import read_table, to_table
@@ -73,9 +73,9 @@ def formatted(path: str, text: str, schema: Schema) -> str:
     if path.endswith(".table"):
         table = read_table(text, schema, file=path)
         return to_table(table.rule_set, schema, marks=table.marks, comments=table.comments)
-    errors = check(text, file=path, schema=schema)
-    if errors:
-        raise ErrorList(errors)
+    found = check_text(text, file=path, schema=schema)
+    if found.total:
+        raise ErrorList(found.errors, found.total)
     rs, comments = parse_with_comments(text, file=path, schema=schema)
     return format_rule_set(rs, comments=comments)
 
