@@ -1,4 +1,4 @@
-"""Run one species in a run directory, checkpointing after every generation (issue 5 item 7).
+"""Run one species in a run directory, checkpointing after every generation.
 
 ``run_species`` creates the run directory or resumes it from its checkpoint;
 the outputs after N generations are byte-identical whether the run was
@@ -10,7 +10,6 @@ the user-facing command).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 
 from rulelang.ast import RuleSet
 from rulelang.errors import ZeiglerError
+from zeigler import jsonload
 from zeigler.config import ZeiglerConfig
 from zeigler.evolve import Zeigler
 from zeigler.rundir import RunDirectory
@@ -28,6 +28,7 @@ from zeigler.task import PursuitTask, Task
 __all__ = ["best_rule_text", "main", "run_species"]
 
 DRIVER_FORMAT = "zeigler-driver/1"
+_COMMAND = "python -m zeigler.driver"
 
 
 def best_rule_text(z: Zeigler) -> str:
@@ -78,25 +79,28 @@ def run_species(
     }
     rd = RunDirectory(run_dir)
     if rd.exists():
-        rd = RunDirectory.open(run_dir)
+        rd = RunDirectory.open(run_dir, writer=_COMMAND)
+    else:
+        rd = RunDirectory.create(run_dir, meta, command=_COMMAND)
+    try:
         if rd.config != meta:
             raise ZeiglerError(f"{rd.run_file}: the run was started with another configuration")
-    else:
-        rd = RunDirectory.create(run_dir, meta)
-    lines: list[dict[str, Any]]
-    if rd.has_checkpoint():
-        state = rd.load_checkpoint()
-        z = Zeigler.from_state_dict(state["species"], task)
-        lines = list(state["history_lines"])
-    else:
-        rs = _load_seed(seed_file_or_ruleset, task)
-        z = Zeigler(task.name, rs, task, config, np.random.SeedSequence(int(seed)))
-        lines = []
-    while z.generation < generations:
-        report = z.step()
-        lines.append(report.to_json())
-        rd.save_checkpoint({"species": z.state_dict(), "history_lines": lines})
-        rd.write_rule_file("best.rule", best_rule_text(z))
+        lines: list[dict[str, Any]]
+        if rd.has_checkpoint():
+            state = rd.load_checkpoint()
+            z = Zeigler.from_state_dict(state["species"], task)
+            lines = list(state["history_lines"])
+        else:
+            rs = _load_seed(seed_file_or_ruleset, task)
+            z = Zeigler(task.name, rs, task, config, np.random.SeedSequence(int(seed)))
+            lines = []
+        while z.generation < generations:
+            report = z.step()
+            lines.append(report.to_json())
+            rd.save_checkpoint({"species": z.state_dict(), "history_lines": lines})
+            rd.write_rule_file("best.rule", best_rule_text(z))
+    finally:
+        rd.close()
     return z
 
 
@@ -120,15 +124,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         task = _task(args.task)
-        config = ZeiglerConfig.from_json(json.loads(args.config))
+        config = ZeiglerConfig.from_json(jsonload.loads(args.config, source="--config"))
         seed: str | RuleSet = args.seed_file if args.seed_file else RuleSet(())
         run_species(args.run_dir, seed, task, config, args.seed, args.generations)
     except ZeiglerError as e:
         print(e.format(), file=sys.stderr)
         return e.exit_code
-    except json.JSONDecodeError as e:
-        print(f"--config: invalid JSON: {e.msg}", file=sys.stderr)
-        return 2
     return 0
 
 

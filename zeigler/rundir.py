@@ -1,4 +1,4 @@
-"""A run directory on disk, checkpointed atomically after every generation (issue 5 item 7).
+"""A run directory on disk, checkpointed atomically after every generation.
 
 Layout::
 
@@ -6,31 +6,44 @@ Layout::
     checkpoint.json   the complete state after the last finished generation
     history.jsonl     one JSON line per finished generation (rewritten from the checkpoint)
     *.rule            rule files written by the run (best-so-far sets, ...)
+    run.lock          held (``fcntl.flock``) by the one process writing the run
 
 Every file is written to a temporary file in the same directory and renamed
 over the old one (``os.replace``), so a crash leaves either the old or the new
 version, never half a file. ``history.jsonl`` is derived from the lines stored
 in the checkpoint, so a crash between the two writes never duplicates a line.
+A run has one writer: :meth:`RunDirectory.lock` takes ``run.lock`` or says who
+holds it; the kernel drops the lock of a process that ends, however it ends, so
+a killed run never blocks the next. Files are read through :meth:`RunDirectory.member`,
+which refuses a symbolic link that leads out of the directory, and JSON through
+:mod:`zeigler.jsonload` (docs/usage.md, "The run directory").
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 import queue
+import socket
 import tempfile
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from rulelang.errors import ZeiglerError
+from zeigler import jsonload
 
 __all__ = [
+    "LOCK_FILE",
     "RUN_FORMAT",
     "Fragment",
+    "RunBusyError",
     "RunDirectory",
+    "RunLock",
     "atomic_write_json",
     "atomic_write_text",
     "canonical",
@@ -39,6 +52,8 @@ __all__ = [
 ]
 
 RUN_FORMAT = "zeigler-run/1"
+#: The file whose lock marks the one process writing a run.
+LOCK_FILE = "run.lock"
 
 
 def _file_mode() -> int:
@@ -118,16 +133,96 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, compact: bool =
 
 
 def read_json(path: str | os.PathLike[str]) -> Any:
-    """Parse a JSON file; a missing or broken file is a ZeiglerError naming it."""
+    """Parse a JSON file (:func:`zeigler.jsonload.load`); a missing, broken or hostile
+    file is a ZeiglerError naming it."""
+    return jsonload.load(path)
+
+
+class RunBusyError(ZeiglerError):
+    """Raised when another process is writing the run directory."""
+
+
+class RunLock:
+    """The one writer of a run directory: an exclusive ``fcntl.flock`` on its ``run.lock``.
+
+    The file holds who has the lock (command, pid, host, since when) while it is
+    held, for the message another process gets; it is emptied on release, and its
+    content is never trusted: the lock is the kernel's, gone with the process.
+    """
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.path = directory / LOCK_FILE
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def acquire(self, command: str) -> None:
+        """Take the lock for ``command``, then check that the directory can be written.
+
+        Raises:
+            RunBusyError: another process holds it (named in the message).
+            ZeiglerError: the directory cannot be written.
+        """
+        if self._fd is not None:
+            return
+        where = self.directory
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+        except OSError as e:
+            raise ZeiglerError(
+                f"{where}: cannot write the run directory: {e.strerror or e}"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 512, 0).decode("utf-8", "replace").strip()
+            os.close(fd)
+            raise RunBusyError(
+                f"{where}: the run is being written by {holder or 'another process'}; "
+                "a run has one writer: wait for it to end, or stop it (Ctrl-C saves)"
+            ) from None
+        try:
+            stamp = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+            text = f"{command} (pid {os.getpid()} on {socket.gethostname()}, since {stamp})\n"
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, text.encode("utf-8"), 0)
+            _check_writable(where)
+        except (OSError, ZeiglerError) as e:
+            os.close(fd)
+            if isinstance(e, ZeiglerError):
+                raise
+            raise ZeiglerError(
+                f"{where}: cannot write the run directory: {e.strerror or e}"
+            ) from None
+        self._fd = fd
+
+    def __del__(self) -> None:  # a writer dropped without close() lets go too
+        with contextlib.suppress(Exception):
+            self.release()
+
+    def release(self) -> None:
+        """Give the lock up (and empty the file); nothing when not held."""
+        fd, self._fd = self._fd, None
+        if fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+        os.close(fd)  # closing drops the flock
+
+
+def _check_writable(directory: Path) -> None:
+    """Raise a ZeiglerError unless a file can be made (and renamed) in ``directory``."""
     try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except FileNotFoundError:
-        raise ZeiglerError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ZeiglerError(f"{path}: cannot read: {e}") from e
-    except json.JSONDecodeError as e:
-        raise ZeiglerError(f"{path}:{e.lineno}:{e.colno}: invalid JSON: {e.msg}") from e
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".write-check.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as e:
+        raise ZeiglerError(
+            f"{directory}: cannot write the run directory: {e.strerror or e}"
+        ) from None
 
 
 class BackgroundWriter:
@@ -191,6 +286,7 @@ class RunDirectory:
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         self._writer: BackgroundWriter | None = None
+        self._lock = RunLock(self.path)
         # history lines already encoded (the lines, then their texts): lines only grow
         self._lines: list[dict[str, Any]] = []
         self._line_texts: list[str] = []
@@ -207,30 +303,73 @@ class RunDirectory:
     def history_file(self) -> Path:
         return self.path / "history.jsonl"
 
+    def member(self, name: str) -> Path:
+        """The file ``name`` of the run directory, to read.
+
+        Raises:
+            ZeiglerError: it is a symbolic link that leads out of the directory
+                (what it leads to is never read, nor shown).
+        """
+        target = self.path / name
+        if target.is_symlink():
+            inside = os.path.realpath(self.path)
+            if os.path.commonpath([inside, os.path.realpath(target)]) != inside:
+                raise ZeiglerError(
+                    f"{target}: a symbolic link out of the run directory; a run directory "
+                    "holds its own files"
+                )
+        return target
+
     def exists(self) -> bool:
         """True when the directory holds a run (its ``config.json``)."""
         return self.run_file.is_file()
 
+    def lock(self, command: str) -> None:
+        """Become the run's one writer (:class:`RunLock`); :meth:`close` lets go.
+
+        Raises:
+            RunBusyError: another process writes the run.
+            ZeiglerError: the directory cannot be written.
+        """
+        self._lock.acquire(command)
+
     @classmethod
-    def create(cls, path: str | os.PathLike[str], config: dict[str, Any]) -> RunDirectory:
-        """Make a new run directory (it must not hold a run already)."""
+    def create(
+        cls, path: str | os.PathLike[str], config: dict[str, Any], *, command: str = "zeigler"
+    ) -> RunDirectory:
+        """Make a new run directory (it must not hold a run already) and become its writer."""
         rd = cls(path)
-        if rd.exists():
-            raise ZeiglerError(f"{rd.path}: already holds a run (use --resume to continue it)")
         try:
             rd.path.mkdir(parents=True, exist_ok=True)
         except OSError as e:
-            raise ZeiglerError(f"{rd.path}: cannot create run directory: {e}") from e
-        atomic_write_json(rd.run_file, {"format": RUN_FORMAT, "config": config})
+            raise ZeiglerError(f"{rd.path}: cannot create run directory: {e.strerror or e}") from e
+        rd.lock(command)
+        try:
+            if rd.exists():
+                raise ZeiglerError(f"{rd.path}: already holds a run (use --resume to continue it)")
+            try:
+                atomic_write_json(rd.run_file, {"format": RUN_FORMAT, "config": config})
+            except OSError as e:
+                raise ZeiglerError(f"{rd.run_file}: cannot write: {e.strerror or e}") from None
+        except BaseException:
+            rd.close()
+            raise
         return rd
 
     @classmethod
-    def open(cls, path: str | os.PathLike[str]) -> RunDirectory:
-        """Open an existing run directory, checking its format version."""
+    def open(cls, path: str | os.PathLike[str], *, writer: str | None = None) -> RunDirectory:
+        """Open an existing run directory, checking its format version; with ``writer``
+        (the command), become its one writer first (:meth:`lock`)."""
         rd = cls(path)
         if not rd.exists():
             raise ZeiglerError(f"{rd.path}: not a run directory (no config.json)")
-        meta = read_json(rd.run_file)
+        if writer is not None:
+            rd.lock(writer)
+        try:
+            meta = read_json(rd.member(rd.run_file.name))
+        except BaseException:
+            rd.close()
+            raise
         if not isinstance(meta, dict) or meta.get("format") != RUN_FORMAT:
             found = meta.get("format") if isinstance(meta, dict) else None
             raise ZeiglerError(
@@ -241,7 +380,7 @@ class RunDirectory:
     @property
     def config(self) -> dict[str, Any]:
         """The configuration the run was created with."""
-        meta = read_json(self.run_file)
+        meta = read_json(self.member(self.run_file.name))
         cfg = meta.get("config") if isinstance(meta, dict) else None
         if not isinstance(cfg, dict):
             raise ZeiglerError(f"{self.run_file}: no configuration object")
@@ -261,10 +400,13 @@ class RunDirectory:
             self._writer.flush()
 
     def close(self) -> None:
-        """Flush and stop the background writer, if any."""
-        if self._writer is not None:
-            w, self._writer = self._writer, None
-            w.close()
+        """Flush and stop the background writer, if any, and give up the lock."""
+        try:
+            if self._writer is not None:
+                w, self._writer = self._writer, None
+                w.close()
+        finally:
+            self._lock.release()
 
     def _write(self, path: Path, text: str) -> None:
         if self._writer is None:
@@ -306,13 +448,23 @@ class RunDirectory:
             self._line_texts.append(canonical(line))
         return self._line_texts
 
-    def load_checkpoint(self) -> dict[str, Any]:
-        """The last checkpoint; ``history.jsonl`` is repaired from it if a crash left it stale."""
-        state = read_json(self.checkpoint_file)
+    def read_checkpoint(self) -> dict[str, Any]:
+        """The last checkpoint as it is on disk (nothing written)."""
+        state = read_json(self.member(self.checkpoint_file.name))
         if not isinstance(state, dict):
             raise ZeiglerError(f"{self.checkpoint_file}: not a checkpoint object")
+        return state
+
+    def load_checkpoint(
+        self, check: Callable[[dict[str, Any]], None] | None = None
+    ) -> dict[str, Any]:
+        """The last checkpoint, passed to ``check`` (which raises for a bad one); then
+        ``history.jsonl`` is repaired from it if a crash left it stale."""
+        state = self.read_checkpoint()
+        if check is not None:
+            check(state)
         lines = state.get("history_lines")
-        if lines is not None:
+        if isinstance(lines, list):
             text = self._history_text(lines)
             try:
                 current = self.history_file.read_text(encoding="utf-8")
@@ -329,26 +481,28 @@ class RunDirectory:
         instead, which :meth:`save_checkpoint` writes out, so that a crash between
         the two writes can never duplicate a line.
         """
-        try:
-            old = self.history_file.read_text(encoding="utf-8").splitlines()
-        except FileNotFoundError:
-            old = []
-        existing = [json.loads(x) for x in old if x.strip()]
-        self._write_history(existing + list(lines))
+        self._write_history(self.read_history() + list(lines))
 
     def read_history(self) -> list[dict[str, Any]]:
         """The history lines written so far."""
+        path = self.member(self.history_file.name)
         try:
-            text = self.history_file.read_text(encoding="utf-8")
+            with open(path, "rb") as f:
+                data = f.read(jsonload.MAX_FILE_BYTES + 1)
         except FileNotFoundError:
             return []
+        except OSError as e:
+            raise ZeiglerError(f"{path}: cannot read: {e.strerror or e}") from None
+        if len(data) > jsonload.MAX_FILE_BYTES:
+            raise ZeiglerError(f"{path}: larger than {jsonload.MAX_FILE_BYTES // 2**20} MB")
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ZeiglerError(f"{path}: not UTF-8 text") from None
         out = []
         for n, line in enumerate(text.splitlines(), 1):
             if line.strip():
-                try:
-                    out.append(json.loads(line))
-                except json.JSONDecodeError as e:
-                    raise ZeiglerError(f"{self.history_file}:{n}: invalid JSON: {e.msg}") from e
+                out.append(jsonload.loads(line, source=str(path), first_line=n))
         return out
 
     @staticmethod

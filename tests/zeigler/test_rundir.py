@@ -10,7 +10,7 @@ import pytest
 
 from rulelang.ast import Header, RuleSet
 from rulelang.errors import ZeiglerError
-from zeigler.rundir import RunDirectory, atomic_write_text, dumps, read_json
+from zeigler.rundir import RunBusyError, RunDirectory, atomic_write_text, dumps, read_json
 
 
 def test_atomic_write_leaves_no_temporary_files(tmp_path: Path) -> None:
@@ -41,6 +41,9 @@ def test_read_json_errors_name_the_file(tmp_path: Path) -> None:
 
 def test_create_open_and_format_version(tmp_path: Path) -> None:
     rd = RunDirectory.create(tmp_path / "run", {"seed": 3})
+    with pytest.raises(RunBusyError, match="being written by"):  # its writer holds it
+        RunDirectory.create(tmp_path / "run", {})
+    rd.close()
     assert RunDirectory.open(tmp_path / "run").config == {"seed": 3}
     with pytest.raises(ZeiglerError, match="already holds a run"):
         RunDirectory.create(tmp_path / "run", {})

@@ -8,10 +8,12 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from rulelang.errors import clip
+
 if TYPE_CHECKING:
     from rich.console import Console
 
-__all__ = ["PIPE_WIDTH", "non_negative", "output_console", "positive"]
+__all__ = ["PIPE_WIDTH", "non_negative", "output_console", "positive", "whole_number"]
 
 #: Columns of a table written to a pipe or a file: wide lines, no wrapping or cut columns.
 PIPE_WIDTH = 200
@@ -24,19 +26,27 @@ def output_console() -> Console:
     return Console(file=sys.stdout, width=None if sys.stdout.isatty() else PIPE_WIDTH)
 
 
-def _whole_number_at_least(minimum: int) -> Callable[[str], int]:
+def whole_number(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
+    """An argparse type: a whole number in ``minimum..maximum`` (no upper end when None)."""
+
     def parse(text: str) -> int:
+        if len(text) > 40:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {clip(text)!r}")
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number, got {clip(text)!r}"
+            ) from None
         if value < minimum:
             raise argparse.ArgumentTypeError(f"expected a number >= {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"expected a number <= {maximum}, got {value}")
         return value
 
     parse.__name__ = f"whole number >= {minimum}"
     return parse
 
 
-positive = _whole_number_at_least(1)
-non_negative = _whole_number_at_least(0)
+positive = whole_number(1)
+non_negative = whole_number(0)

@@ -15,14 +15,15 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
 from rulelang.errors import ZeiglerError
-from zeigler.cli._args import non_negative, positive
+from zeigler.cli._args import positive, whole_number
+from zeigler.runcheck import MAX_GENERATIONS, MAX_POPULATION, MAX_PROBLEMS, MAX_SEED
 
 HELP = "evolve species from seed rule files (one Zeigler each) and their merged collaboration"
 
@@ -49,26 +50,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("files", nargs="*", metavar="FILE", help="seed rule files, one per species")
     parser.add_argument(
         "--generations",
-        type=positive,
+        type=whole_number(1, MAX_GENERATIONS),
         help=f"generations to run in all (default {DEFAULT_GENERATIONS}; the dissertation ran 800)",
     )
     parser.add_argument(
         "--population",
-        type=positive,
+        type=whole_number(1, MAX_POPULATION),
         help=f"first master set size (default {base.max_population}, MAX_POPULATION)",
     )
     parser.add_argument(
         "--problems",
-        type=positive,
+        type=whole_number(1, MAX_PROBLEMS),
         help=f"training problems per generation (default {base.problems})",
     )
     parser.add_argument(
         "--retest",
-        type=non_negative,
+        type=whole_number(0, MAX_PROBLEMS),
         help=f"re-test problems of a new best-so-far (default {base.retest_problems})",
     )
     parser.add_argument(
-        "--seed", type=non_negative, help=f"the run's seed (default {DEFAULT_SEED})"
+        "--seed", type=whole_number(0, MAX_SEED), help=f"the run's seed (default {DEFAULT_SEED})"
     )
     parser.add_argument(
         "--workers", type=positive, default=1, help="local worker processes (default 1)"
@@ -169,7 +170,7 @@ def _new_run(args: argparse.Namespace) -> _Run:
     from robotsim.config import SimConfig
     from zeigler.coevolve import CoevolutionConfig
     from zeigler.robot_schema import robot_schema
-    from zeigler.rundir import RunDirectory
+    from zeigler.rundir import LOCK_FILE, RunDirectory
     from zeigler.species import load_species
 
     if not args.files:
@@ -181,7 +182,9 @@ def _new_run(args: argparse.Namespace) -> _Run:
     generations = DEFAULT_GENERATIONS if args.generations is None else args.generations
     sim = SimConfig()
     out = Path(args.out) if args.out else Path("runs") / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+    if out.exists() and not out.is_dir():
+        raise ZeiglerError(f"{out}: is a file, not a directory; choose another --out")
+    if out.exists() and any(p.name != LOCK_FILE for p in out.iterdir()):
         raise ZeiglerError(
             f"{out}: already exists and is not empty; choose another --out, "
             f"or continue a run with --resume {out}"
@@ -189,16 +192,18 @@ def _new_run(args: argparse.Namespace) -> _Run:
     return _Run(RunDirectory(out), species, zcfg, coevo, seed, generations, sim, False)
 
 
-def _resumed_run(args: argparse.Namespace) -> _Run:
+def _resumed_run(args: argparse.Namespace, held: ExitStack) -> _Run:
     from zeigler.coevolve import CoevolutionConfig
     from zeigler.config import ZeiglerConfig
     from zeigler.robot_schema import robot_schema
+    from zeigler.runcheck import check_config
     from zeigler.rundir import RunDirectory
     from zeigler.species import load_species, parse_species
 
     if args.out is not None:
         raise ZeiglerError("--out and --resume cannot be used together")
-    rd = RunDirectory.open(args.resume)
+    rd = RunDirectory.open(args.resume, writer="zeigler evolve --resume")  # the one writer
+    held.callback(rd.close)
     cfg = rd.config
     where = str(rd.run_file)
     if cfg.get("version") != CONFIG_VERSION:
@@ -206,6 +211,7 @@ def _resumed_run(args: argparse.Namespace) -> _Run:
             f"{where}: run made by another version ({cfg.get('version')!r}, "
             f"expected {CONFIG_VERSION!r})"
         )
+    check_config(cfg, where)
     schema = robot_schema()
     try:
         stored = tuple(parse_species(s["text"], s["file"], schema) for s in cfg["species"])
@@ -249,35 +255,63 @@ def _resumed_run(args: argparse.Namespace) -> _Run:
     return _Run(rd, stored, zcfg, coevo, seed, generations, sim, True)
 
 
+def _check_checkpoint(ck: dict[str, Any], r: _Run, where: Path) -> None:
+    """The checkpoint agrees with the run (zeigler.runcheck), before anything is done with it."""
+    from zeigler.robot_schema import robot_schema
+    from zeigler.runcheck import RunFacts, check_checkpoint
+
+    if ck.get("version") != CHECKPOINT_VERSION:
+        raise ZeiglerError(
+            f"{where}: not a checkpoint of this version (expected {CHECKPOINT_VERSION!r})"
+        )
+    facts = RunFacts(
+        tuple(s.name for s in r.species),
+        {s.name: s.seed.rules for s in r.species},
+        r.seed,
+        r.zcfg.to_json(),
+        robot_schema(r.sim),
+    )
+    check_checkpoint(ck, facts, str(where))
+
+
 # -- the loop --------------------------------------------------------------------------------
 
 
+#: Signals that stop a run after its generation, everything saved (a second one aborts).
+STOP_SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
+
+
 class _Stop:
-    """SIGINT handler: the first Ctrl-C asks to stop after this generation, the second aborts."""
+    """SIGINT and SIGTERM handler: the first asks to stop after this generation, the
+    second aborts."""
 
     def __init__(self) -> None:
         self.requested = False
+        self.signum = signal.SIGINT
         self.on_request: Any = None
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
+        self.signum = signal.Signals(signum)
         if self.on_request is not None:
-            self.on_request()
+            self.on_request(STOP_SIGNALS.get(self.signum, self.signum.name))
 
 
 @contextmanager
 def _sigint(stop: _Stop) -> Iterator[None]:
+    olds = {}
     try:
-        old = signal.signal(signal.SIGINT, stop.handler)
-    except ValueError:  # not the main thread: no handler, Ctrl-C behaves as usual
-        yield
-        return
+        for sig in STOP_SIGNALS:
+            olds[sig] = signal.signal(sig, stop.handler)
+    except ValueError:  # not the main thread: no handler, the signals behave as usual
+        pass
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for sig, old in olds.items():
+            signal.signal(sig, old)
 
 
 class _Curves:
@@ -334,6 +368,12 @@ def _write_rule_files(rd: Any, co: Any, names: list[str]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    with ExitStack() as held:  # the run directory's lock, given up however the command ends
+        return _evolve(args, held)
+
+
+def _evolve(args: argparse.Namespace, held: ExitStack) -> int:
+    from zeigler.cli._kernels import prepare_kernels
     from zeigler.coevolve import (
         Coevolution,
         RobotStateCollector,
@@ -342,24 +382,28 @@ def run(args: argparse.Namespace) -> int:
     from zeigler.display import make_display
     from zeigler.parallel import make_executor, prepare_workers
     from zeigler.robot_task import RobotTask
+    from zeigler.runcheck import check_restored
     from zeigler.rundir import RunDirectory
     from zeigler.species import COLLABORATION
 
     if args.workers > 1 and args.scheduler is None:
         prepare_workers(WORKER_PRELOAD)  # warm workers while the run is set up
-    r = _resumed_run(args) if args.resume else _new_run(args)
+    r = _resumed_run(args, held) if args.resume else _new_run(args)
     rd = r.rd
     lines: list[dict[str, Any]] = []
     state: dict[str, Any] | None = None
     if r.resumed and rd.has_checkpoint():
-        ck = rd.load_checkpoint()
-        if ck.get("version") != CHECKPOINT_VERSION or "coevolution" not in ck:
-            raise ZeiglerError(
-                f"{rd.checkpoint_file}: not a checkpoint of this version "
-                f"(expected {CHECKPOINT_VERSION!r})"
-            )
+        ck = rd.load_checkpoint(lambda ck: _check_checkpoint(ck, r, rd.checkpoint_file))
         state = ck["coevolution"]
-        lines = list(ck.get("history_lines", []))
+        lines = list(ck["history_lines"])
+        done = int(state["generation"])
+        if args.generations is None:  # the plan, as a resume may have extended it
+            r.generations = max(r.generations, int(ck.get("planned_generations", 0)))
+        elif args.generations < done:
+            raise ZeiglerError(
+                f"--generations {args.generations}: the run in {rd.path} has done {done} "
+                f"generations already; give more than {done} to continue it"
+            )
     task_names = {s.task for s in r.species} | ({"combined"} if len(r.species) > 1 else set())
     stop = _Stop()
     curves = _Curves(lambda: rd.path)
@@ -373,14 +417,19 @@ def run(args: argparse.Namespace) -> int:
             co = Coevolution.from_state_dict(
                 state, r.species, tasks, r.zcfg, r.coevo, r.seed, collector
             )
+            check_restored(co, str(rd.checkpoint_file))
         if not r.resumed:  # created only once the workers and the species are there
             rd = RunDirectory.create(
-                rd.path, _run_config(r.species, r.zcfg, r.coevo, r.seed, r.generations, r.sim)
+                rd.path,
+                _run_config(r.species, r.zcfg, r.coevo, r.seed, r.generations, r.sim),
+                command="zeigler evolve",
             )
+            held.callback(rd.close)
         rd.write_in_background()  # the next generation computes while files are written
+        prepare_kernels()  # a first compilation is said before the display starts
         display = make_display(quiet=args.quiet)
-        stop.on_request = lambda: display.message(
-            "Ctrl-C: stopping after this generation (press again to abort at once)"
+        stop.on_request = lambda name: display.message(
+            f"{name}: stopping after this generation (again to abort at once)"
         )
         names = [s.name for s in r.species]
         with _sigint(stop):
@@ -413,10 +462,11 @@ def run(args: argparse.Namespace) -> int:
     out = sys.stdout
     if stop.requested and co.generation < r.generations:
         out.write(
-            f"stopped after generation {co.generation} of {r.generations}; everything is saved in "
-            f"{rd.path}; continue with: zeigler evolve --resume {rd.path}\n"
+            f"{STOP_SIGNALS.get(stop.signum, stop.signum.name)}: stopped after generation "
+            f"{co.generation} of {r.generations}; everything is saved in {rd.path}; "
+            f"continue with: zeigler evolve --resume {rd.path}\n"
         )
-        return 130
+        return 128 + int(stop.signum)
     out.write(f"{rd.path}: {_count(co.generation, 'generation')}\n")
     for name, z in co.species.items():
         out.write(

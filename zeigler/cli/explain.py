@@ -20,10 +20,12 @@ import numpy as np
 
 from rulelang.ast import Rule, RuleSet
 from rulelang.engine import Decision, Engine, EngineConfig, FrozenPolicy
-from rulelang.errors import SourceError, ZeiglerError
+from rulelang.errors import SourceError, ZeiglerError, clip
+from rulelang.limits import MAX_INT_DIGITS
 from rulelang.matcher import Strategy
 from rulelang.parser import parse, read_text
 from rulelang.schema import Schema
+from zeigler.jsonload import JSONInputError, loads
 from zeigler.robot_schema import robot_schema
 
 __all__ = [
@@ -80,7 +82,7 @@ def _check_value(
     if var is None:
         hint = schema.suggest(name)
         raise StateError(
-            f"unknown sensor {name!r}",
+            f"unknown sensor {clip(name)!r}",
             file=file,
             line=ln,
             column=col,
@@ -90,7 +92,7 @@ def _check_value(
         )
     if isinstance(value, bool) or not isinstance(value, int):
         raise StateError(
-            f"value of {var.name} must be an integer, got {value!r}",
+            f"value of {var.name} must be an integer, got {clip(repr(value))}",
             file=file,
             line=ln,
             column=vcol,
@@ -122,14 +124,14 @@ def parse_state(
         name, eq, raw = token.partition("=")
         if not eq or not name or not raw:
             raise StateError(
-                f"expected NAME=VALUE, got {token!r}",
+                f"expected NAME=VALUE, got {clip(token)!r}",
                 file=file,
                 line=line,
                 column=col,
                 source_line=text,
             )
         try:
-            value: object = int(raw)
+            value: object = int(raw) if len(raw) <= MAX_INT_DIGITS + 1 else raw
         except ValueError:
             value = raw
         where = (file, line, col, col + len(name) + 1)
@@ -146,6 +148,8 @@ def parse_state(
 def read_states(path: str | Path, schema: Schema) -> Iterator[dict[str, int]]:
     """The states of a JSON-lines file (blank lines skipped), each checked against ``schema``.
 
+    Lines are read with :func:`zeigler.jsonload.loads` (bounded nesting and integers).
+
     Raises:
         StateError: ``file:line:col`` of bad JSON, a non-object, an unknown sensor or
             an off-domain value.
@@ -155,10 +159,14 @@ def read_states(path: str | Path, schema: Schema) -> Iterator[dict[str, int]]:
         if not line.strip():
             continue
         try:
-            obj = json.loads(line)
-        except json.JSONDecodeError as e:
+            obj = loads(line, source=file, first_line=ln)
+        except JSONInputError as e:
             raise StateError(
-                f"bad JSON: {e.msg}", file=file, line=ln, column=e.colno, source_line=line
+                f"bad JSON: {e.message.removeprefix('invalid JSON: ')}",
+                file=file,
+                line=ln,
+                column=max(e.column, 1),
+                source_line=line,
             ) from None
         if not isinstance(obj, dict):
             raise StateError(

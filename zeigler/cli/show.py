@@ -38,26 +38,25 @@ def _last_lines(lines: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 def rule_table(rs: Any, schema: Any) -> Any:
     """The rules in the dissertation's section 4.4.1 layout, as a rich table.
 
-    Columns ``speed|sonar_1..7|o_s_1..3 / Δspeed|Δdirection`` (internal sensors
-    only when a rule uses them), then the strength. A cell holds the exact value,
-    ``lo-hi`` for an interval, ``·`` for don't care; 220 (nothing seen) is dimmed.
-    Action sequences show their steps separated by ``;``.
+    One column per sensor, then ``/`` and one per action, each headed by its name
+    in the rule language (``speed asonar_1 … o_s_3 / change_in_speed
+    change_in_angle``; the internal sensors only when a rule uses them), then the
+    strength. A cell holds the exact value, ``lo-hi`` for an interval, ``·`` for
+    don't care; 220 (nothing seen) is dimmed. Action sequences show their steps
+    separated by ``;``.
     """
     from rich.table import Table
     from rich.text import Text
 
-    from rulelang.table import default_labels
-
-    labels = default_labels(schema)
     used = {c.sensor for r in rs.rules for c in r.conditions}
     internal = {"last_turn", "time", "steps"}
     sensors = [n for n in schema.sensor_names if n not in internal or n in used]
     nothing = {v.domain.extra[0] for v in schema.sensors if len(v.domain.extra) == 1}
     table = Table(show_edge=False, pad_edge=False, box=None, header_style="bold")
     for n in sensors:
-        table.add_column(labels.get(n, n), justify="right")
+        table.add_column(n, justify="right")
     for k, n in enumerate(schema.action_names):
-        table.add_column(("/ " if k == 0 else "") + labels.get(n, n), justify="right", style="cyan")
+        table.add_column(("/ " if k == 0 else "") + n, justify="right", style="cyan")
     table.add_column("strength", justify="right", style="green")
     for r in rs.rules:
         cells: list[Any] = []
@@ -88,13 +87,55 @@ def _highlight(text: str) -> Any:
     return Syntax(text, RuleLexer(), theme="ansi_dark", background_color="default")
 
 
+def _checked(rd: Any) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The run's configuration and checkpoint (None before the first generation), both
+    checked as ``zeigler evolve --resume`` checks them (zeigler.runcheck)."""
+    from zeigler.cli.evolve import CHECKPOINT_VERSION, CONFIG_VERSION, _sim_from_json
+    from zeigler.config import ZeiglerConfig
+    from zeigler.robot_schema import robot_schema
+    from zeigler.runcheck import RunFacts, check_checkpoint, check_config
+    from zeigler.species import parse_species
+
+    cfg = rd.config
+    where = str(rd.run_file)
+    if cfg.get("version") != CONFIG_VERSION:
+        raise ZeiglerError(
+            f"{where}: run made by another version ({cfg.get('version')!r}, "
+            f"expected {CONFIG_VERSION!r})"
+        )
+    check_config(cfg, where)
+    if not rd.has_checkpoint():
+        return cfg, None
+    ck = rd.read_checkpoint()
+    if ck.get("version") != CHECKPOINT_VERSION:
+        raise ZeiglerError(
+            f"{rd.checkpoint_file}: not a checkpoint of this version "
+            f"(expected {CHECKPOINT_VERSION!r})"
+        )
+    sim = _sim_from_json(cfg["sim"])
+    schema = robot_schema(sim)
+    try:
+        species = [parse_species(s["text"], s["file"], schema) for s in cfg["species"]]
+        zeigler = ZeiglerConfig.from_json(cfg["zeigler"]).to_json()
+    except ZeiglerError as e:
+        raise ZeiglerError(f"{where}: {e.format()}") from None
+    facts = RunFacts(
+        tuple(s.name for s in species),
+        {s.name: s.seed.rules for s in species},
+        int(cfg["seed"]),
+        zeigler,
+        schema,
+    )
+    check_checkpoint(ck, facts, str(rd.checkpoint_file))
+    return cfg, ck
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
-    from rulelang.parser import parse
-    from zeigler.cli.evolve import CHECKPOINT_VERSION, CONFIG_VERSION
+    from rulelang.parser import parse, read_text
     from zeigler.robot_schema import robot_schema
-    from zeigler.rundir import RunDirectory, read_json
+    from zeigler.rundir import RunDirectory
     from zeigler.species import COLLABORATION
 
     path = Path(args.run_dir)
@@ -102,37 +143,20 @@ def run(args: argparse.Namespace) -> int:
         what = "not a directory" if path.exists() else "no such run directory"
         raise ZeiglerError(f"{path}: {what}")
     rd = RunDirectory.open(path)
-    cfg = rd.config
-    if cfg.get("version") != CONFIG_VERSION:
-        raise ZeiglerError(
-            f"{rd.run_file}: run made by another version ({cfg.get('version')!r}, "
-            f"expected {CONFIG_VERSION!r})"
-        )
+    cfg, ck = _checked(rd)
     lines: list[dict[str, Any]] = []
     generation = 0
     resumed_plan: Any = None
-    if rd.has_checkpoint():
-        ck = read_json(rd.checkpoint_file)
-        if not isinstance(ck, dict) or ck.get("version") != CHECKPOINT_VERSION:
-            raise ZeiglerError(
-                f"{rd.checkpoint_file}: not a checkpoint of this version "
-                f"(expected {CHECKPOINT_VERSION!r})"
-            )
-        lines = list(ck.get("history_lines") or [])
-        try:
-            generation = int(ck["coevolution"]["generation"])
-            resumed_plan = ck.get("planned_generations")  # a resume may extend the plan
-        except (KeyError, TypeError, ValueError):
-            raise ZeiglerError(f"{rd.checkpoint_file}: no generation count") from None
-    try:
-        species = [(str(s["name"]), str(s["task"]), str(s["file"])) for s in cfg["species"]]
-        z = cfg["zeigler"]
-        seed = cfg["seed"]
-        planned = int(cfg["generations"])
-    except (KeyError, TypeError) as e:
-        raise ZeiglerError(f"{rd.run_file}: incomplete run configuration ({e!r})") from None
+    if ck is not None:
+        lines = list(ck["history_lines"])
+        generation = int(ck["coevolution"]["generation"])
+        resumed_plan = ck.get("planned_generations")  # a resume may extend the plan
+    species = [(str(s["name"]), str(s["task"]), str(s["file"])) for s in cfg["species"]]
+    z = cfg["zeigler"]
+    seed = cfg["seed"]
+    planned = int(cfg["generations"])
 
-    if rd.has_checkpoint() and resumed_plan is not None:
+    if resumed_plan is not None:
         planned = int(resumed_plan)
     console = output_console()  # a pipe or file gets wide lines, a terminal its own width
     plural = "" if planned == 1 else "s"
@@ -154,13 +178,10 @@ def run(args: argparse.Namespace) -> int:
     schema = robot_schema()
     parsed: dict[str, Any] = {}
     for name, _task, _file in names:
-        rule_file = rd.path / f"{name}.rule"
+        rule_file = rd.member(f"{name}.rule")
         if rule_file.is_file():
-            try:
-                text = rule_file.read_text(encoding="utf-8")
-                parsed[name] = (text, parse(text, file=str(rule_file), schema=schema))
-            except (OSError, UnicodeDecodeError) as e:
-                raise ZeiglerError(f"{rule_file}: cannot read: {e}") from None
+            text = read_text(rule_file)
+            parsed[name] = (text, parse(text, file=str(rule_file), schema=schema))
     for name, task, file in names:
         file = Path(file).name
         line = last.get(name, {})
