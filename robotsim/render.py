@@ -17,7 +17,7 @@ from robotsim.batch import EpisodeResults, Trajectories
 from robotsim.config import SimConfig
 from robotsim.tasks import Failure
 
-__all__ = ["RenderError", "render_episode", "render_gif"]
+__all__ = ["RenderError", "draw_episode", "render_episode", "render_gif"]
 
 
 class RenderError(RuntimeError):
@@ -96,26 +96,64 @@ def _draw_fan(ax: Any, traj: Trajectories, i: int, t: int, config: SimConfig) ->
             )
 
 
-def render_episode(
+#: Where a step label may go around its point (offsets in points), tried in this order.
+_LABEL_OFFSETS = tuple(
+    (round(r * dx), round(r * dy))
+    for r in (4, 9, 15, 22)
+    for dx, dy in ((1, 1), (1, -1.6), (-2, 1), (-2, -1.6), (0, 1.6), (0, -2.2), (1.6, 0), (-2.8, 0))
+)
+#: Steps whose points are this close on the picture (pixels) share one label ("25, 50").
+_LABEL_MERGE_PX = 10.0
+
+
+def _label_steps(ax: Any, fig: Any, steps: Sequence[int], points: np.ndarray) -> list[Any]:
+    """Label each step at its point without two labels overlapping (nor the map's frame).
+
+    Steps at nearly the same spot (a robot that stopped) share one label; each label
+    takes the first place around its point that overlaps no label placed before.
+    """
+    renderer = fig.canvas.get_renderer()
+    px = ax.transData.transform(points)
+    groups: list[tuple[list[int], int]] = []  # steps, index of the point labelled
+    for k, t in enumerate(steps):
+        for g in groups:
+            if np.hypot(*(px[k] - px[g[1]])) < _LABEL_MERGE_PX:
+                g[0].append(t)
+                break
+        else:
+            groups.append(([t], k))
+    placed: list[Any] = []
+    labels = []
+    for ts, k in groups:
+        text = ", ".join(str(t) for t in ts)
+        for dx, dy in _LABEL_OFFSETS:
+            label = ax.annotate(
+                text, points[k], xytext=(dx, dy), textcoords="offset points", fontsize=7
+            )
+            box = label.get_window_extent(renderer)
+            if not any(box.overlaps(other) for other in placed):
+                break
+            label.remove()
+        else:  # pragma: no cover - 32 places all taken: the last one is used
+            label = ax.annotate(
+                text, points[k], xytext=(dx, dy), textcoords="offset points", fontsize=7
+            )
+            box = label.get_window_extent(renderer)
+        placed.append(box)
+        labels.append(label)
+    return labels
+
+
+def draw_episode(
     results: EpisodeResults,
-    path: str | os.PathLike[str],
     *,
     episode: int = 0,
     config: SimConfig | None = None,
     fan_steps: Sequence[int] | None = None,
     title: str | None = None,
-) -> Path:
-    """Draw one recorded episode to a PNG file (written atomically) and return its path.
-
-    Args:
-        results: results of ``run_episodes(..., record=True)``.
-        path: the PNG file to write.
-        episode: which episode of the batch.
-        config: the configuration the episodes ran with.
-        fan_steps: steps at which to draw the sonar and object-sensor fans
-            (default: start, every 25 steps, and the last step).
-        title: the figure title (default: outcome and payoff).
-    """
+    task: str | None = None,
+) -> Any:
+    """The figure of one recorded episode (see :func:`render_episode`); the caller closes it."""
     cfg = config or SimConfig()
     traj = _traj(results)
     plt = _pyplot()
@@ -131,10 +169,9 @@ def render_episode(
         ax.plot(rob[:, 0], rob[:, 1], "-", color="tab:blue", lw=1.8, label="robot path")
         ax.plot(*rob[0], "s", color="tab:blue", ms=7, label="robot start")
         steps = list(fan_steps) if fan_steps is not None else [*range(0, end, 25), end]
-        for t in steps:
-            if 0 <= t <= end:
-                _draw_fan(ax, traj, i, t, cfg)
-                ax.annotate(str(t), rob[t], fontsize=7, xytext=(3, 3), textcoords="offset points")
+        shown = [t for t in steps if 0 <= t <= end and np.isfinite(rob[t]).all()]
+        for t in shown:
+            _draw_fan(ax, traj, i, t, cfg)
         code = Failure(int(results.failure[i]))
         if code == Failure.COLLISION and np.isfinite(traj.collision_point[i, 0]):
             ax.plot(*traj.collision_point[i], "rX", ms=12, label="collision")
@@ -144,8 +181,47 @@ def render_episode(
         else:
             ax.plot(*rob[end], "b*", ms=11, label="end")
         head = f"{_FAILURE_LABEL[code]} after {int(results.steps_survived[i])} steps, "
-        ax.set_title(title or head + f"payoff {float(results.payoff[i]):.3f}", fontsize=10)
-        ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+        head += f"payoff {float(results.payoff[i]):.3f}"
+        if task is not None:
+            head = f"task {task}: {head}"
+        ax.set_title(title or head, fontsize=10)
+        # outside the map, so it hides no part of the episode
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=7)
+        if shown:
+            _label_steps(ax, fig, shown, rob[shown])
+    except BaseException:
+        plt.close(fig)
+        raise
+    return fig
+
+
+def render_episode(
+    results: EpisodeResults,
+    path: str | os.PathLike[str],
+    *,
+    episode: int = 0,
+    config: SimConfig | None = None,
+    fan_steps: Sequence[int] | None = None,
+    title: str | None = None,
+    task: str | None = None,
+) -> Path:
+    """Draw one recorded episode to a PNG file (written atomically) and return its path.
+
+    Args:
+        results: results of ``run_episodes(..., record=True)``.
+        path: the PNG file to write.
+        episode: which episode of the batch.
+        config: the configuration the episodes ran with.
+        fan_steps: steps at which to draw the sonar and object-sensor fans, each
+            labelled with its number (default: start, every 25 steps, and the last step).
+        title: the figure title (default: the task, outcome and payoff).
+        task: the task the episode ran (named in the default title).
+    """
+    plt = _pyplot()
+    fig = draw_episode(
+        results, episode=episode, config=config, fan_steps=fan_steps, title=title, task=task
+    )
+    try:
         return _save(fig, Path(path), "png")
     finally:
         plt.close(fig)

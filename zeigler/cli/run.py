@@ -17,12 +17,18 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rulelang.ast import RuleSet
 from rulelang.errors import ZeiglerError
 from zeigler.cli._args import non_negative, output_console, positive
+
+if TYPE_CHECKING:
+    import numpy as np
 
 HELP = "run rule files (or a baseline) on held-out maps: success rate with a 95% interval"
 
@@ -91,15 +97,19 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
 
 
 def _resolve(path: Path) -> Path:
-    """A rule file, or the rule file a run directory stands for."""
+    """A rule file, or the rule file a run directory stands for (never a symbolic link
+    out of it: ``RunDirectory.member``)."""
+    from zeigler.rundir import RunDirectory
+
     if not path.is_dir():
         return path
-    collab = path / "collaboration.rule"
+    rd = RunDirectory(path)
+    collab = rd.member("collaboration.rule")
     if collab.is_file():
         return collab
     rules = sorted(p for p in path.glob("*.rule"))
     if len(rules) == 1:
-        return rules[0]
+        return rd.member(rules[0].name)
     raise ZeiglerError(
         f"{path}: a directory without collaboration.rule; name the rule file(s) to run"
     )
@@ -138,6 +148,94 @@ class _TracedRules:
         return self.run.step(obs, active)
 
 
+#: Held-out maps run at once: ``zeigler run`` holds one chunk's episodes, whatever ``--maps``.
+MAP_CHUNK = 500
+
+
+def held_out_chunks(
+    seed: int, n: int, chunk: int = MAP_CHUNK
+) -> Iterator[list[np.random.SeedSequence]]:
+    """``held_out_seeds(seed, n)`` in lists of at most ``chunk``, made as they are needed.
+
+    Child ``i`` of a ``SeedSequence`` is ``SeedSequence(entropy, spawn_key=(*key, i))``
+    (numpy's ``spawn``), so map ``i`` is the same whether ``n`` maps are made at once
+    or chunk by chunk.
+    """
+    import numpy as np
+
+    from zeigler.coevolve import held_out_seeds
+
+    first = held_out_seeds(seed, 1)[0]
+    key = tuple(first.spawn_key[:-1])
+    for a in range(0, n, chunk):
+        yield [
+            np.random.SeedSequence(first.entropy, spawn_key=(*key, i), pool_size=first.pool_size)
+            for i in range(a, min(n, a + chunk))
+        ]
+
+
+class _Tally:
+    """Successes, payoff and failures of episodes, chunk by chunk."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.wins = 0
+        self.failures: dict[int, int] = {}
+        self._payoffs: list[float] = []  # one sum per chunk
+        self._one = 0.0  # the mean of the last chunk
+
+    def add(self, res: Any) -> None:
+        import numpy as np
+
+        self.n += int(res.success.size)
+        self.wins += int(np.sum(res.success))
+        codes, counts = np.unique(res.failure, return_counts=True)
+        for c, m in zip(codes.tolist(), counts.tolist(), strict=True):
+            self.failures[int(c)] = self.failures.get(int(c), 0) + int(m)
+        self._payoffs.append(float(np.sum(res.payoff)))
+        self._one = float(np.mean(res.payoff)) if res.payoff.size else 0.0
+
+    def mean_payoff(self) -> float:
+        """The mean payoff (one chunk: numpy's mean of it, as without chunks)."""
+        if not self.n:
+            return 0.0
+        if len(self._payoffs) == 1:
+            return self._one
+        return math.fsum(self._payoffs) / self.n
+
+
+class _Progress:
+    """One line on a terminal, rewritten after each chunk: maps done, success so far, time."""
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.start = time.monotonic()
+
+    def show(self, tally: _Tally) -> None:
+        if tally.n >= self.total and tally.n <= MAP_CHUNK:
+            return  # one chunk: nothing to follow
+        spent = time.monotonic() - self.start
+        left = spent / tally.n * (self.total - tally.n)
+        sys.stderr.write(
+            f"\r\x1b[2Kmaps {tally.n}/{self.total} ({100 * tally.n / self.total:.1f}%), "
+            f"success {100 * tally.wins / tally.n:.1f}% so far, {_clock(spent)} spent, "
+            f"about {_clock(left)} left (Ctrl-C stops)"
+        )
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.total > MAP_CHUNK:
+            sys.stderr.write("\r\x1b[2K")
+            sys.stderr.flush()
+
+
+def _clock(seconds: float) -> str:
+    s = int(seconds)
+    days, s = divmod(s, 86400)
+    text = f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+    return f"{days} d {text}" if days else text
+
+
 def merge_fitness(rule_sets: list[RuleSet], sim: Any, seed: int) -> list[float]:
     """Each rule set's fitness in a merge, as ``zeigler evolve`` measures its
     representatives (:func:`zeigler.coevolve.alone_fitness` on the combined task).
@@ -156,12 +254,12 @@ def merge_fitness(rule_sets: list[RuleSet], sim: Any, seed: int) -> list[float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
 
     from robotsim.batch import run_episodes
     from robotsim.config import SimConfig, SimConfigError, obs_names
     from robotsim.controllers import RandomController, ReactiveController
     from robotsim.tasks import Failure
+    from zeigler.cli._kernels import prepare_kernels
     from zeigler.coevolve import JointController, held_out_seeds
     from zeigler.merge import Representative
     from zeigler.robot_schema import robot_schema
@@ -193,6 +291,7 @@ def run(args: argparse.Namespace) -> int:
             raise ZeiglerError("say which task to run with --task avoid|track|combined")
     if args.trace and len(files) != 1:
         raise ZeiglerError("--trace shows the inference engine of one rule file")
+    prepare_kernels()  # a first compilation is said before any map runs
     controller: Any
     merge: dict[str, float] | None = None  # several files: each one's fitness in the merge
     if args.baseline == "reactive":
@@ -214,22 +313,28 @@ def run(args: argparse.Namespace) -> int:
         controller = JointController(reps, obs_names(sim))
         label = " + ".join(name for name, _ in files)
         merge = {name: round(fit, 6) for (name, _), fit in zip(files, fitness, strict=True)}
-    seeds = held_out_seeds(args.seed, args.maps)
-    res = run_episodes(task, controller, seeds, sim, record=args.render is not None)
-    n = int(res.success.size)
-    wins = int(np.sum(res.success))
+    tally = _Tally()
+    progress = _Progress(args.maps) if sys.stderr.isatty() else None
+    for k, seeds in enumerate(held_out_chunks(args.seed, args.maps)):
+        res = run_episodes(task, controller, seeds, sim, record=args.render is not None and k == 0)
+        tally.add(res)
+        if k == 0 and args.render:
+            from robotsim.render import render_episode
+
+            try:
+                render_episode(res, args.render, episode=0, config=sim, task=task)
+            except OSError as e:
+                raise ZeiglerError(f"{args.render}: cannot write the picture: {e}") from None
+        if progress is not None:
+            progress.show(tally)
+    if progress is not None:
+        progress.done()
+    n, wins = tally.n, tally.wins
     lo, hi = wilson_interval(wins, n)
     rate = wins / n if n else 0.0
-    mean_payoff = float(np.mean(res.payoff)) if n else 0.0
-    if args.render:
-        from robotsim.render import render_episode
-
-        try:
-            render_episode(res, args.render, episode=0, config=sim)
-        except OSError as e:
-            raise ZeiglerError(f"{args.render}: cannot write the picture: {e}") from None
+    mean_payoff = tally.mean_payoff()
     failures = {
-        f.name.lower(): int(np.sum(res.failure == f)) for f in Failure if f is not Failure.NONE
+        f.name.lower(): tally.failures.get(int(f), 0) for f in Failure if f is not Failure.NONE
     }
     out: dict[str, Any] = {
         "task": task,
@@ -272,6 +377,6 @@ def run(args: argparse.Namespace) -> int:
         traced = _TracedRules(
             Engine(rs.rules, schema, r0=rs.rules, config=default_engine_config(task, sim))
         )
-        run_episodes(task, traced, seeds[:1], sim)
+        run_episodes(task, traced, held_out_seeds(args.seed, 1), sim)
         output_console().print(render_trace(traced.run.trace, traced.run.stats.rules))
     return 0
