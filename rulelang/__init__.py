@@ -21,6 +21,8 @@ from rulelang.engine import (
 )
 from rulelang.errors import (
     ErrorList,
+    InternalError,
+    RuleLimitError,
     RuleSemanticError,
     RuleSyntaxError,
     SourceError,
@@ -33,7 +35,7 @@ from rulelang.matcher import (
     Strategy,
     reference_winner,
 )
-from rulelang.parser import check, parse, parse_file, parse_with_comments
+from rulelang.parser import CheckResult, check, check_text, parse, parse_file, parse_with_comments
 from rulelang.printer import FileComments, format_rule, format_rule_set
 from rulelang.schema import Domain, Schema, Variable
 from rulelang.table import Table, from_table, read_table, to_table
@@ -47,7 +49,9 @@ __all__ = [
     "Domain",
     "ErrorList",
     "Header",
+    "InternalError",
     "Rule",
+    "RuleLimitError",
     "RuleSemanticError",
     "RuleSet",
     "RuleSyntaxError",
@@ -77,9 +81,11 @@ __all__ += [
     "render_trace",
 ]
 __all__ += [
+    "CheckResult",
     "FileComments",
     "Table",
     "check",
+    "check_text",
     "find_errors",
     "format_rule",
     "format_rule_set",

@@ -108,6 +108,11 @@ class PendingErrors:
         self._seq = 0
         self._heap: list[tuple[int, int, int, SourceError]] = []  # keys negated: a max-heap
 
+    @property
+    def full(self) -> bool:
+        """No error is held any more (the file's first ``MAX_ERRORS`` are found already)."""
+        return self.room == 0
+
     def wants(self, line: int, column: int) -> bool:
         if len(self._heap) < self.room:
             return True

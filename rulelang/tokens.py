@@ -14,7 +14,7 @@ from lark.lexer import Lexer, PatternRE, PatternStr
 from rulelang.errors import clip
 from rulelang.limits import MAX_INT_DIGITS, LimitExceeded
 
-__all__ = ["FIRST_LINE", "FastLexer"]
+__all__ = ["FIRST_LINE", "FastLexer", "make_token"]
 
 #: The line number the lexer starts counting at (a piece of a file, in check()'s recovery).
 FIRST_LINE: contextvars.ContextVar[int] = contextvars.ContextVar("rulelang_line", default=1)
@@ -22,6 +22,21 @@ FIRST_LINE: contextvars.ContextVar[int] = contextvars.ContextVar("rulelang_line"
 #: Terminals that hold integers, and an integer too long for the language (not part of a name).
 _WITH_INTEGERS = frozenset({"INT", "ATOM", "VALUE"})
 _LONG_INTEGER = re.compile(rf"(?<![A-Za-z0-9_])[0-9]{{{MAX_INT_DIGITS + 1},}}")
+
+
+def make_token(kind: str, value: str, start: int, line: int, col: int, end: int) -> Token:
+    """A one-line Lark ``Token``, made without ``Token.__new__``'s argument handling (a
+    third of its cost; a large file has millions of tokens)."""
+    t = str.__new__(Token, value)
+    t.type = kind
+    t.value = value
+    t.start_pos = start
+    t.line = line
+    t.column = col
+    t.end_line = line
+    t.end_column = col + len(value)
+    t.end_pos = end
+    return t
 
 
 def _too_long(value: str, line: int, col: int) -> None:
@@ -98,6 +113,6 @@ class FastLexer(Lexer):
             col = start - line_start + 1
             if len(value) > MAX_INT_DIGITS and kind in _WITH_INTEGERS:
                 _too_long(value, line, col)
-            yield Token(kind, value, start, line, col, line, col + len(value), pos)  # type: ignore[arg-type]
+            yield make_token(kind, value, start, line, col, pos)  # type: ignore[arg-type]
         if pos != len(data):
             raise UnexpectedCharacters(data, pos, line, pos - line_start + 1, allowed=self.allowed)

@@ -183,15 +183,20 @@ class _Reporter:
     def add(
         self,
         where: Where,
-        message: str,
+        message: str | Callable[[], str],
         *,
         rule_index: int | None = None,
         hint: Hint = None,
     ) -> None:
         src = self.source
         log = self.log
+        if log is not None and log.full:  # counted only: no position, message or hint
+            log.count()
+            return
         if callable(where):
             where = where()
+        if callable(message):
+            message = message()
         if where is not None and src is not None:
             line, column = where.line or 0, where.column or 0
             if log is not None and not log.wants(line, column):
@@ -303,7 +308,7 @@ class _Names:
                 return f"did you mean {best}?" if best else None
 
             kind = "action variable" if action else "sensor"
-            rep.add(where, f"unknown {kind} {clip(name)}", rule_index=index, hint=hint)
+            rep.add(where, lambda: f"unknown {kind} {clip(name)}", rule_index=index, hint=hint)
             return name, None
         return canon, var
 
@@ -318,10 +323,14 @@ def _check_value(
     dom = var.domain
     if value in dom:
         return
-    what = "out of range" if value < dom.min or value > dom.max else "not on the grid"
+
+    def message() -> str:
+        what = "out of range" if value < dom.min or value > dom.max else "not on the grid"
+        return f"{value} is {what} for {clip(var.name)} (allowed: {describe_domain(dom)})"
+
     rep.add(
         where,
-        f"{value} is {what} for {clip(var.name)} (allowed: {describe_domain(dom)})",
+        message,
         rule_index=rule_index,
         hint=lambda: f"nearest allowed value: {_nearest(dom, value)}",
     )

@@ -247,17 +247,22 @@ def _spans(rs: RuleSet) -> list[object]:
     return out
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+LAYOUTS = {
+    "canonical": lambda t: t,
+    "one-line": lambda t: t.replace("\nthen", " then").replace("\nstrength", " strength"),
+    "spread": lambda t: t.replace(") (", ")\n   (").replace("((", "( ("),
+    "long-form": lambda t: t.replace(" is [", " is\n [").replace("] ", "  ] "),
+    "comments": lambda t: t.replace("((", "( # a note\n (").replace(") then", ") # x\nthen"),
+}
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     rs=schemas().flatmap(lambda s: rule_sets(s)),
-    layout=st.sampled_from(["canonical", "one-line", "spread"]),
+    layout=st.sampled_from(sorted(LAYOUTS)),
 )
 def test_the_fast_path_reads_what_the_parser_reads(rs: RuleSet, layout: str) -> None:
-    text = format_rule_set(rs)
-    if layout == "one-line":
-        text = text.replace("\nthen", " then").replace("\nstrength", " strength")
-    elif layout == "spread":
-        text = text.replace(") (", ")\n   (").replace("((", "( (")
+    text = LAYOUTS[layout](format_rule_set(rs))
     with pytest.MonkeyPatch.context() as mp:
         fast = parse_with_comments(text, file="f")
         fast_check = check_text(text, file="f")
@@ -273,15 +278,19 @@ def test_the_fast_path_gives_the_parsers_errors_and_positions(
 ) -> None:
     text = (
         "task avoid\n"
-        "if ((sped is [10]) (asonar_1 is [30 10]) (asonar_1 is [35]))\n"
-        "then ((change_in_angle is [11]) (change_in_angle is [5 10]))\n"
-        "and then ((chnage_in_speed is [5])) strength 1e400\n"
-        "if () then ()\n"
-    ) * 3
+        + (
+            "if ((sped is [10]) (asonar_1 is [30 10]) (asonar_1 is [35]))\n"
+            "then ((change_in_angle is [11]) (change_in_angle is [5 10]))\n"
+            "and then ((chnage_in_speed is [5])) strength 1e400\n"
+            "if () then ()\n"
+            "if ((sped\n is [10]) (asonar_1 # c\n is [ 30 10 ])) then ((change_in_angle is\n 11))\n"
+        )
+        * 3
+    )
     fast = check_text(text, file="f", schema=schema)
     _no_fast_path(monkeypatch)
     slow = check_text(text, file="f", schema=schema)
-    assert fast.total == slow.total == 33
+    assert fast.total == slow.total == 42
     assert [(_key(e), e.source_line, e.caret) for e in fast.errors] == [
         (_key(e), e.source_line, e.caret) for e in slow.errors
     ]
@@ -290,13 +299,22 @@ def test_the_fast_path_gives_the_parsers_errors_and_positions(
 def test_text_the_fast_path_does_not_take_goes_to_the_parser() -> None:
     from rulelang.fastpath import fast_rule
 
-    assert fast_rule("if ((speed is [10])) then ((x is [1]))\n# c\n", "f", 1) is not None
     for text in [
-        "if ((speed is [10])) then ((x is [1])) # c\nstrength 0.5",  # strength after a comment
+        "if ((speed is [10])) then ((x is [1]))\n# c\n",
+        "if ((speed is [10])) then ((x is [1])) # c\nstrength 0.5",
+        "if ((speed # c\n is\n [ 10 # d\n 20 ]) ) then ((x is 1))",
+        "if () then ()",
+    ]:
+        assert fast_rule(text, "f", 1) is not None, text
+    for text in [
         "if ((speed is [10])) then ((x is [1])) strength 0..5",
         "if ((speed is [10])) then ((x is [1])) if ((y is 1)) then ((x is [1]))",
-        "if ((speed is\n[10])) then ((x is [1]))",
         "if ( (speed is [10]) then ((x is [1]))",
         "if ((speed is [" + "1" * 30 + "])) then ((x is [1]))",
+        "if ((speed is [1.5])) then ((x is [1]))",
+        "if ((speed is 5e)) then ((x is [1]))",
+        "if ((task is 5)) then ((x is [1]))",
+        "if ((speed is [10])) then ((x is [1])) strength 5x",
+        "if ((a is 1)) then ((x is [1]))" + " # # # # # # # # # # # # # #" * 20 + "\nx",
     ]:
         assert fast_rule(text, "f", 1) is None, text
