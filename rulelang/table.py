@@ -36,10 +36,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from rulelang.ast import Action, Condition, Rule, RuleSet, Setting, Span, natural_key
-from rulelang.errors import ErrorList, RuleSemanticError, RuleSyntaxError, SourceError
-from rulelang.parser import parse_with_comments
+from rulelang.errors import ErrorList, RuleSemanticError, RuleSyntaxError, SourceError, clip
+from rulelang.limits import MAX_INT_DIGITS
+from rulelang.parser import CheckResult, parse_with_comments
 from rulelang.printer import FileComments, format_header
 from rulelang.schema import Schema
+from rulelang.source import ErrorLog
 from rulelang.validate import (
     ActionPos,
     ConditionPos,
@@ -47,12 +49,14 @@ from rulelang.validate import (
     RulePos,
     SettingPos,
     SourceMap,
-    find_errors,
+    _Reporter,
+    check_header,
+    check_rule,
     raise_errors,
     schema_for,
 )
 
-__all__ = ["Table", "default_labels", "from_table", "read_table", "to_table"]
+__all__ = ["Table", "check_table", "default_labels", "from_table", "read_table", "to_table"]
 
 MARKS = "*#"
 _SONAR = re.compile(r"asonar_(\d+)")
@@ -125,8 +129,43 @@ def read_table(
 
     Raises:
         RuleSyntaxError: a malformed column line or row (with its position).
-        ErrorList: several errors, e.g. values off the schema's domains.
+        ErrorList: several errors, e.g. values off the schema's domains (the first
+            ``MAX_ERRORS`` by position, and the count of all).
     """
+    table, log = _read(text, schema, file=file, labels=labels, keep=True)
+    if log.total == 1 and log.kept:
+        raise log.kept[0]
+    if log.total:
+        raise ErrorList(log.kept, log.total)
+    return table
+
+
+def check_table(
+    text: str,
+    schema: Schema,
+    *,
+    file: str = "<string>",
+    labels: Mapping[str, str] | None = None,
+) -> CheckResult:
+    """Every error of a table (the first ``MAX_ERRORS``, and their count) and its number of
+    rows, holding no rule: memory follows one row."""
+    try:
+        table, log = _read(text, schema, file=file, labels=labels, keep=False)
+    except SourceError as e:  # the column line or the header: the rows cannot be read
+        return CheckResult((e,), 1, 0)
+    return CheckResult(tuple(log.kept), log.total, len(table.marks))
+
+
+def _read(
+    text: str,
+    schema: Schema,
+    *,
+    file: str,
+    labels: Mapping[str, str] | None,
+    keep: bool,
+) -> tuple[Table, ErrorLog]:
+    """The table's rules (none unless ``keep``; a mark per row either way) and its row
+    errors; raises the first error of its header or column line."""
     lines = [ln.rstrip("\r") for ln in text.split("\n")]
     # 1. The preamble (comments, species/task, declarations) up to the column line.
     k = 0
@@ -218,14 +257,18 @@ def read_table(
         raise _row_error(
             "the third column group must be [strength]", file, start_line, 1, lines[start_line - 1]
         )
-    # 3. Rows.
+    # 3. Rows, each checked as it is read (the first MAX_ERRORS errors held, all counted).
     n_cells = len(sensors) + len(actions) + (1 if has_strength else 0)
     rules: list[Rule] = []
     marks: list[str] = []
     pending: list[str] = []
     per_rule: dict[int, tuple[str, ...]] = {}
-    errors: list[SourceError] = []
-    positions: list[RulePos] = []
+    log = ErrorLog()
+    errors = log.pending()
+    rep = _Reporter(SourceMap(file, lines, ()), errors)
+    names = check_header(
+        RuleSet((), head_rs.header, head_rs.sensors, head_rs.actions), schema, rep
+    )
     for i in range(k, len(lines)):
         src = lines[i]
         stripped = src.strip()
@@ -238,7 +281,7 @@ def read_table(
         cells = list(_CELL.finditer(src))
         line = i + 1
         if len(cells) != n_cells:
-            errors.append(
+            errors.add(
                 _row_error(
                     f"row has {len(cells)} cell{'' if len(cells) == 1 else 's'}, "
                     f"expected {n_cells} "
@@ -258,15 +301,29 @@ def read_table(
             cell = m.group()
             if j < len(sensors) and cell[-1] in MARKS:
                 if mark:
-                    errors.append(_row_error("only one mark per row", file, line, m.end(), src))
+                    errors.add(_row_error("only one mark per row", file, line, m.end(), src))
                     bad = True
                 mark = cell[-1]
                 cell = cell[:-1]
             if not _NUMBER.fullmatch(cell):
-                errors.append(
+                errors.add(
                     _row_error(
-                        f"bad cell {m.group()!r}: expected an integer"
+                        f"bad cell {clip(m.group())!r}: expected an integer"
                         + (" (optionally marked * or #)" if j < len(sensors) else ""),
+                        file,
+                        line,
+                        m.start() + 1,
+                        src,
+                    )
+                )
+                bad = True
+                continue
+            digits = len(cell.lstrip("+-"))
+            if digits > MAX_INT_DIGITS:
+                errors.add(
+                    _row_error(
+                        f"the integer {clip(cell)} has {digits} digits; "
+                        f"numbers have at most {MAX_INT_DIGITS}",
                         file,
                         line,
                         m.start() + 1,
@@ -280,8 +337,10 @@ def read_table(
         if has_strength:
             m = cells[-1]
             if not _FLOAT.fullmatch(m.group()):
-                errors.append(
-                    _row_error(f"bad strength {m.group()!r}", file, line, m.start() + 1, src)
+                errors.add(
+                    _row_error(
+                        f"bad strength {clip(m.group())!r}", file, line, m.start() + 1, src
+                    )
                 )
                 bad = True
             else:
@@ -302,31 +361,29 @@ def read_table(
         cond_items.sort(key=lambda it: natural_key(it[0].sensor))
         set_items.sort(key=lambda it: natural_key(it[0].variable))
         first_action = Pos(line, cells[len(sensors)].start() + 1)
-        positions.append(
-            RulePos(
-                Pos(line, cells[0].start() + 1),
-                first_action,
-                tuple(p for _, p in cond_items),
-                (ActionPos(first_action, tuple(p for _, p in set_items)),),
-                Pos(line, cells[-1].start() + 1) if has_strength else None,
-            )
+        position = RulePos(
+            Pos(line, cells[0].start() + 1),
+            first_action,
+            tuple(p for _, p in cond_items),
+            (ActionPos(first_action, tuple(p for _, p in set_items)),),
+            Pos(line, cells[-1].start() + 1) if has_strength else None,
         )
         if pending:
-            per_rule[len(rules)] = tuple(pending)
+            per_rule[len(marks)] = tuple(pending)
             pending = []
         action = Action(tuple(st for st, _ in set_items), span)
-        rules.append(Rule(tuple(c for c, _ in cond_items), (action,), strength, span))
+        rule = Rule(tuple(c for c, _ in cond_items), (action,), strength, span)
+        checked = check_rule(len(marks), rule, position, names, rep)
+        if keep:
+            rules.append(checked)
         marks.append(mark)
+    log.commit(errors)
     rs = RuleSet(tuple(rules), head_rs.header, head_rs.sensors, head_rs.actions)
-    source = SourceMap(file, tuple(lines), tuple(positions))
-    errors.extend(find_errors(rs, schema, source=source))
-    errors.sort(key=lambda e: (e.line, e.column))
-    raise_errors(errors)
     # Everything above the column line is the preamble (a rule-less head puts
     # its comments after the header lines in the trailer).
     preamble = head_comments.preamble + head_comments.trailer
     comments = FileComments(preamble, per_rule, tuple(pending))
-    return Table(rs, tuple(marks), comments)
+    return Table(rs, tuple(marks), comments), log
 
 
 def from_table(

@@ -13,10 +13,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from rulelang.errors import ErrorList, SourceError, ZeiglerError, more_errors
+from rulelang.errors import ZeiglerError, more_errors
 from rulelang.parser import check_text, read_text
 from rulelang.schema import Schema
-from rulelang.table import read_table
+from rulelang.table import check_table
 from zeigler.robot_schema import robot_schema
 
 HELP = "check rule files and report every error as file:line:col: message"
@@ -42,19 +42,10 @@ def file_errors(path: str, schema: Schema) -> tuple[list[str], int, int]:
         return [e.format()], 1, 0
     if not text.strip():
         return [f"{path}:1:1: empty file: no rules"], 1, 0
-    if is_table(path):
-        try:
-            table = read_table(text, schema, file=path)
-        except ErrorList as e:
-            return [err.format() for err in e.errors], e.total, 0
-        except SourceError as e:
-            return [e.format()], 1, 0
-        n = len(table.rule_set)
-    else:
-        found = check_text(text, file=path, schema=schema)
-        if found.total:
-            return [e.format() for e in found.errors], found.total, 0
-        n = found.rules
+    found = (check_table if is_table(path) else check_text)(text, file=path, schema=schema)
+    if found.total:
+        return [e.format() for e in found.errors], found.total, 0
+    n = found.rules
     if n == 0:
         return [f"{path}:1:1: no rules in file"], 1, 0
     return [], 0, n
