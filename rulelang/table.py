@@ -266,9 +266,7 @@ def _read(
     log = ErrorLog()
     errors = log.pending()
     rep = _Reporter(SourceMap(file, lines, ()), errors)
-    names = check_header(
-        RuleSet((), head_rs.header, head_rs.sensors, head_rs.actions), schema, rep
-    )
+    names = check_header(RuleSet((), head_rs.header, head_rs.sensors, head_rs.actions), schema, rep)
     for i in range(k, len(lines)):
         src = lines[i]
         stripped = src.strip()
@@ -338,25 +336,24 @@ def _read(
             m = cells[-1]
             if not _FLOAT.fullmatch(m.group()):
                 errors.add(
-                    _row_error(
-                        f"bad strength {clip(m.group())!r}", file, line, m.start() + 1, src
-                    )
+                    _row_error(f"bad strength {clip(m.group())!r}", file, line, m.start() + 1, src)
                 )
                 bad = True
             else:
                 strength = float(m.group())
         if bad:
             continue
-        span = Span(file, line, cells[0].start() + 1, line, cells[-1].end() + 1)
+        # spans only for rules that are kept (checking needs positions, not spans)
+        span = Span(file, line, cells[0].start() + 1, line, cells[-1].end() + 1) if keep else None
         cond_items = []
         for name, v, c in zip(sensors, values, cells, strict=False):
             at = Pos(line, c.start() + 1)
-            cspan = Span(file, line, c.start() + 1, line, c.end() + 1)
+            cspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
             cond_items.append((Condition(name, v, v, cspan), ConditionPos(at, at, at)))
         set_items = []
         for name, v, c in zip(actions, values[len(sensors) :], cells[len(sensors) :], strict=False):
             at = Pos(line, c.start() + 1)
-            sspan = Span(file, line, c.start() + 1, line, c.end() + 1)
+            sspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
             set_items.append((Setting(name, v, sspan), SettingPos(at, at)))
         cond_items.sort(key=lambda it: natural_key(it[0].sensor))
         set_items.sort(key=lambda it: natural_key(it[0].variable))

@@ -295,9 +295,10 @@ class _Names:
         self.aliases = dict(schema.aliases)
 
     def resolve(
-        self, name: str, *, action: bool, rep: _Reporter, where: Where, index: int
+        self, name: str, *, action: bool, rep: _Reporter, place: object, index: int
     ) -> tuple[str, Variable | None]:
-        """The canonical name (SPEC D2 aliases) and its variable; an unknown name is reported."""
+        """The canonical name (SPEC D2 aliases) and its variable; an unknown name is reported
+        at ``place.name``."""
         canon = self.aliases.get(name, name)
         var = (self.actions if action else self.sensors).get(canon)
         if var is None:
@@ -308,18 +309,25 @@ class _Names:
                 return f"did you mean {best}?" if best else None
 
             kind = "action variable" if action else "sensor"
-            rep.add(where, lambda: f"unknown {kind} {clip(name)}", rule_index=index, hint=hint)
+            rep.add(
+                _at(place, "name"),
+                lambda: f"unknown {kind} {clip(name)}",
+                rule_index=index,
+                hint=hint,
+            )
             return name, None
         return canon, var
 
 
 def _check_value(
     rep: _Reporter,
-    where: Where,
+    place: object,
+    part: str,
     var: Variable,
     value: int,
     rule_index: int,
 ) -> None:
+    """Report ``value`` (written at ``place.<part>``) when ``var`` cannot take it."""
     dom = var.domain
     if value in dom:
         return
@@ -329,7 +337,7 @@ def _check_value(
         return f"{value} is {what} for {clip(var.name)} (allowed: {describe_domain(dom)})"
 
     rep.add(
-        where,
+        _at(place, part),
         message,
         rule_index=rule_index,
         hint=lambda: f"nearest allowed value: {_nearest(dom, value)}",
@@ -357,7 +365,7 @@ def _check_rule(
                 name,
                 action=False,
                 rep=rep,
-                where=_at(cpos, "name"),
+                place=cpos,
                 index=index,
             )
             if canon != name:
@@ -379,9 +387,9 @@ def _check_rule(
                 rule_index=index,
             )
         if var is not None:
-            _check_value(rep, _at(cpos, "lo"), var, cond.lo, index)
+            _check_value(rep, cpos, "lo", var, cond.lo, index)
             if cond.hi != cond.lo:
-                _check_value(rep, _at(cpos, "hi"), var, cond.hi, index)
+                _check_value(rep, cpos, "hi", var, cond.hi, index)
         conditions.append(cond)
 
     # Actions.
@@ -409,7 +417,7 @@ def _check_rule(
                     vname,
                     action=True,
                     rep=rep,
-                    where=_at(spos, "name"),
+                    place=spos,
                     index=index,
                 )
                 if canon != vname:
@@ -424,7 +432,7 @@ def _check_rule(
                 )
             used.add(vname)
             if avar is not None:
-                _check_value(rep, _at(spos, "value"), avar, st.value, index)
+                _check_value(rep, spos, "value", avar, st.value, index)
             settings.append(st)
         if act_changed:
             act = Action(tuple(settings), act.span)
