@@ -267,6 +267,8 @@ def _read(
     errors = log.pending()
     rep = _Reporter(SourceMap(file, lines, ()), errors)
     names = check_header(RuleSet((), head_rs.header, head_rs.sensors, head_rs.actions), schema, rep)
+    sensor_order = sorted(range(len(sensors)), key=lambda j: natural_key(sensors[j]))
+    action_order = sorted(range(len(actions)), key=lambda j: natural_key(actions[j]))
     for i in range(k, len(lines)):
         src = lines[i]
         stripped = src.strip()
@@ -346,17 +348,17 @@ def _read(
         # spans only for rules that are kept (checking needs positions, not spans)
         span = Span(file, line, cells[0].start() + 1, line, cells[-1].end() + 1) if keep else None
         cond_items = []
-        for name, v, c in zip(sensors, values, cells, strict=False):
+        for j in sensor_order:  # the AST's order, and the positions with it
+            c, v = cells[j], values[j]
             at = Pos(line, c.start() + 1)
             cspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
-            cond_items.append((Condition(name, v, v, cspan), ConditionPos(at, at, at)))
+            cond_items.append((Condition(sensors[j], v, v, cspan), ConditionPos(at, at, at)))
         set_items = []
-        for name, v, c in zip(actions, values[len(sensors) :], cells[len(sensors) :], strict=False):
+        for j in action_order:
+            c, v = cells[len(sensors) + j], values[len(sensors) + j]
             at = Pos(line, c.start() + 1)
             sspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
-            set_items.append((Setting(name, v, sspan), SettingPos(at, at)))
-        cond_items.sort(key=lambda it: natural_key(it[0].sensor))
-        set_items.sort(key=lambda it: natural_key(it[0].variable))
+            set_items.append((Setting(actions[j], v, sspan), SettingPos(at, at)))
         first_action = Pos(line, cells[len(sensors)].start() + 1)
         position = RulePos(
             Pos(line, cells[0].start() + 1),
