@@ -72,15 +72,19 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
 
 def resolve_rule_path(path: Path) -> Path:
     """A rule file, or the rule file a run directory stands for (its
-    ``collaboration.rule``, or its only rule file)."""
+    ``collaboration.rule``, or its only rule file; never a symbolic link out of it:
+    ``RunDirectory.member``)."""
+    from zeigler.rundir import RunDirectory
+
     if not path.is_dir():
         return path
-    collab = path / "collaboration.rule"
+    rd = RunDirectory(path)
+    collab = rd.member("collaboration.rule")
     if collab.is_file():
         return collab
     rules = sorted(p for p in path.glob("*.rule"))
     if len(rules) == 1:
-        return rules[0]
+        return rd.member(rules[0].name)
     raise ZeiglerError(
         f"{path}: a directory without collaboration.rule; name the rule file(s) to run"
     )
