@@ -160,6 +160,10 @@ class CoevolutionConfig:
             of a representative; with the species' M its own selection keeps a
             third of it and its best-so-far stalls after the first merges (held-out
             measurements in docs/fidelity.md, "Coevolution — the measurements").
+        collaboration_budget: racing learner: the collaboration's race may run this many
+            times the species' episodes a generation (``RacingConfig.episodes``): the
+            collaboration is what the run is for, and it is already good, so its gains
+            are small and need more problems to be seen (docs/design.md §8).
         collaboration_accept_z: the collaboration's ``ZeiglerConfig.accept_z``: a new
             collaboration set replaces the best-so-far only when its paired re-test
             gain is this many standard errors (2: held-out success over run seeds 1–8
@@ -174,6 +178,7 @@ class CoevolutionConfig:
     reseed: bool = True
     fitness: Fitness = "combined"
     collaboration_scale: float = 3.0
+    collaboration_budget: float = 4.0
     collaboration_accept_z: float = 2.0
 
     def __post_init__(self) -> None:
@@ -189,9 +194,10 @@ class CoevolutionConfig:
             raise ZeiglerError(f"strengths must be 'joint' or 'credit', not {self.strengths!r}")
         if self.fitness not in ("combined", "own"):
             raise ZeiglerError(f"fitness must be 'combined' or 'own', not {self.fitness!r}")
-        scale = self.collaboration_scale
-        if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
-            raise ZeiglerError(f"collaboration_scale must be > 0, not {scale!r}")
+        for name in ("collaboration_scale", "collaboration_budget"):
+            scale = getattr(self, name)
+            if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
+                raise ZeiglerError(f"{name} must be > 0, not {scale!r}")
         check_accept_z("collaboration_accept_z", self.collaboration_accept_z)
         if not isinstance(self.reseed, bool):
             raise ZeiglerError(f"reseed must be true or false, not {self.reseed!r}")
@@ -561,7 +567,7 @@ class Coevolution:
         scale = float(self.coevo.collaboration_scale)
         if self.config.model == "racing":  # the race's budget is scaled
             rc = self.config.racing
-            episodes = max(1, round(rc.episodes * scale))
+            episodes = max(1, round(rc.episodes * float(self.coevo.collaboration_budget)))
             return self.config.replace(racing=dataclasses.replace(rc, episodes=episodes))
         c = self.config.replace(accept_z=float(self.coevo.collaboration_accept_z))
         if scale == 1.0:

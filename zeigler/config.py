@@ -48,7 +48,11 @@ class RacingConfig:
         proposals: candidate edits made per generation (before the race).
         episodes: episodes the race may run per generation (its budget; a candidate
             runs only on the problems where it decides otherwise than the incumbent).
-        entrants: most candidates that enter the race (the best in the entry order).
+        entrants: most candidates that enter the race once the incumbent solves at least
+            half of the screening problems: gains are then rare and small, and running
+            a few of the best in the entry order on all their problems finds more of
+            them than racing many on a few; below that, gains are large and as many
+            enter as the budget pays for (docs/design.md §8).
         stages: successive-halving stages; survivors halve after each.
         first_runs: changed problems each candidate runs on in the first stage; the
             number doubles with every stage.
@@ -68,13 +72,13 @@ class RacingConfig:
             again on mostly the same problems).
     """
 
-    screen_problems: int = 600
-    confirm_problems: int = 1200
+    screen_problems: int = 1000
+    confirm_problems: int = 2000
     start_problems: int | None = None
     fresh_problems: int = 60
     proposals: int = 300
-    episodes: int = 4000
-    entrants: int = 1000
+    episodes: int = 2500
+    entrants: int = 24
     stages: int = 6
     first_runs: int = 8
     finalists: int = 3

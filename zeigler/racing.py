@@ -120,6 +120,7 @@ class _Generation:
     stage: int = 0
     race_cost: int = 0  # episodes the race has run
     rest: bool = False  # the next stage runs the survivors on all their problems left
+    spent: dict[str, int] = field(default_factory=dict)  # episodes by round kind
     half: int = 0  # the confirmation's half
     alive: list[_Candidate] = field(default_factory=list)
     finalists: list[_Candidate] = field(default_factory=list)
@@ -325,10 +326,11 @@ class Racer:
         gen = self._open
         if gen is None or len(evs) != len(gen.asked):
             raise RuntimeError(f"{self.name}: tell does not answer the last ask")
-        for ev in evs:
+        for ev, what in zip(evs, gen.asked, strict=True):
             if ev.steps is not None:
                 gen.steps += int(ev.steps.sum())
             gen.episodes += len(ev.payoff)
+            gen.spent[what] = gen.spent.get(what, 0) + len(ev.payoff)
         if gen.phase == "restore":
             self._restored(evs[0])
         elif gen.phase == "record":
@@ -376,6 +378,7 @@ class Racer:
         gen = self._open
         assert gen is not None
         gen.steps = gen.episodes = 0  # restoring replays what was there: not this run's work
+        gen.spent = {}
         gen.phase = "race"
         self._start_race(gen)
 
@@ -431,7 +434,10 @@ class Racer:
             scored.append((score, k, _Candidate(p, order)))
         scored.sort(key=lambda t: (-t[0], t[1]))
         ranked_c = [c for _, _, c in scored]
-        gen.alive = ranked_c[: min(self._entrants(ranked_c), rc.entrants)]
+        k = self._entrants(ranked_c)
+        if n and pool.success.mean() >= 0.5:
+            k = min(k, rc.entrants)  # gains are rare and small: a few, each run thoroughly
+        gen.alive = ranked_c[:k]
         for c in gen.alive:
             c.rules = apply_edit(self._rules, c.proposal.edit)
         gen.entered = len(gen.alive)
@@ -617,6 +623,7 @@ class Racer:
             "entered": gen.entered,
             "finalists": len(gen.finalists),
             "episodes": gen.episodes,
+            "spent": dict(sorted(gen.spent.items())),
             "best_z": None if gen.best_z is None else round(gen.best_z, 3),
             "best_gain": None if gen.best_gain is None else round(gen.best_gain, 4),
         }

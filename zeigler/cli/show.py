@@ -130,6 +130,24 @@ def _checked(rd: Any) -> tuple[dict[str, Any], dict[str, Any] | None]:
     return cfg, ck
 
 
+def _configuration_line(seed: Any, z: dict[str, Any], lines: list[dict[str, Any]]) -> str:
+    """The run's learner and its sizes, as ``config.json`` gives them; for the racing
+    learner also the robot-steps run so far (``history.jsonl``)."""
+    if z.get("model") == "racing":
+        rc = z.get("racing", {})
+        steps = sum(int(x.get("steps", 0)) for x in lines)
+        return (
+            f"seed {seed}; model racing; screening pool {rc.get('screen_problems')}, "
+            f"confirmation pool {rc.get('confirm_problems')}; race "
+            f"{rc.get('episodes')} episodes a generation; {steps:,} robot-steps so far"
+        )
+    return (
+        f"seed {seed}; model {z.get('model')}; population {z.get('max_population')}; "
+        f"problem space {z.get('problem_space_size')}; problems {z.get('problems')} "
+        f"(re-test {z.get('retest_problems')})"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
@@ -161,11 +179,7 @@ def run(args: argparse.Namespace) -> int:
     console = output_console()  # a pipe or file gets wide lines, a terminal its own width
     plural = "" if planned == 1 else "s"
     console.print(f"[bold]{rd.path}[/bold]: {generation} of {planned} generation{plural} done")
-    console.print(
-        f"seed {seed}; model {z.get('model')}; population {z.get('max_population')}; "
-        f"problem space {z.get('problem_space_size')}; problems {z.get('problems')} "
-        f"(re-test {z.get('retest_problems')})"
-    )
+    console.print(_configuration_line(seed, z, lines))
     last = _last_lines(lines)
     table = Table(title="species")
     for col in ("species", "task", "seed file", "best-so-far CR", "last CR", "rules", "master"):
