@@ -118,10 +118,18 @@ def alone_fitness(
 ) -> list[float]:
     """Each rule set's fitness in a merge (``CoevolutionConfig.fitness="combined"``): its
     mean payoff alone on ``seeds`` of ``task`` (R0 = the set itself), all in one batch."""
+    return _alone_fitness(task, rule_sets, seeds)[0]
+
+
+def _alone_fitness(
+    task: Task, rule_sets: Sequence[Sequence[Rule]], seeds: Sequence[np.random.SeedSequence]
+) -> tuple[list[float], int]:
+    """:func:`alone_fitness` and the robot-steps it ran."""
     evs = evaluate_requests(
         [EvalRequest(task, tuple(rs), tuple(rs), tuple(seeds)) for rs in rule_sets]
     )
-    return [float(np.mean(ev.payoff)) for ev in evs]
+    steps = sum(int(ev.steps.sum()) for ev in evs if ev.steps is not None)
+    return [float(np.mean(ev.payoff)) for ev in evs], steps
 
 
 def held_out_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
@@ -163,7 +171,8 @@ class CoevolutionConfig:
         collaboration_budget: racing learner: the collaboration's race may run this many
             times the species' episodes a generation (``RacingConfig.episodes``): the
             collaboration is what the run is for, and it is already good, so its gains
-            are small and need more problems to be seen (docs/design.md §8).
+            are small and its candidates must run on all their problems to be seen
+            (docs/design.md §8.5).
         collaboration_accept_z: the collaboration's ``ZeiglerConfig.accept_z``: a new
             collaboration set replaces the best-so-far only when its paired re-test
             gain is this many standard errors (2: held-out success over run seeds 1–8
@@ -178,7 +187,7 @@ class CoevolutionConfig:
     reseed: bool = True
     fitness: Fitness = "combined"
     collaboration_scale: float = 3.0
-    collaboration_budget: float = 4.0
+    collaboration_budget: float = 8.0
     collaboration_accept_z: float = 2.0
 
     def __post_init__(self) -> None:
@@ -304,6 +313,7 @@ class MergeReport:
     silent: int
     kinds: tuple[tuple[str, int], ...]
     injected: int
+    steps: int = 0  # robot-steps the merge ran (fitness alone, states together)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -312,12 +322,20 @@ class MergeReport:
             "silent": self.silent,
             "kinds": [list(k) for k in self.kinds],
             "injected": self.injected,
+            "steps": self.steps,
         }
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> MergeReport:
         kinds = tuple((str(k), int(n)) for k, n in d["kinds"])
-        return cls(int(d["rules"]), int(d["states"]), int(d["silent"]), kinds, int(d["injected"]))
+        return cls(
+            int(d["rules"]),
+            int(d["states"]),
+            int(d["silent"]),
+            kinds,
+            int(d["injected"]),
+            int(d.get("steps", 0)),
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -474,6 +492,7 @@ class Coevolution:
         #: the merge made after the last species generation (reported with the
         #: collaboration generation that runs on it)
         self._last_merge: MergeReport | None = None
+        self._merge_steps = 0
         if _state is None:
             for i, s in enumerate(self.specs):
                 seq = np.random.SeedSequence(self.seed, spawn_key=(SPECIES_KEY, i))
@@ -592,10 +611,14 @@ class Coevolution:
         seeds = np.random.SeedSequence(self.seed, spawn_key=(MERGE_KEY, g)).spawn(
             self.coevo.merge_problems
         )
+        self._merge_steps = 0
         if self.coevo.fitness == "combined":
-            fits = alone_fitness(self.tasks["combined"], [r.rules for r in reps], seeds)
+            fits, self._merge_steps = _alone_fitness(
+                self.tasks["combined"], [r.rules for r in reps], seeds
+            )
             reps = [dataclasses.replace(r, fitness=f) for r, f in zip(reps, fits, strict=True)]
         states = self.collector.collect(reps, seeds)
+        self._merge_steps += len(states)
         merged = merge_on_states(reps, states)
         if not merged.rules:
             # Nobody fired anywhere: fall back to every representative rule as it is.
@@ -657,7 +680,12 @@ class Coevolution:
                 injected = len(fresh)
         states = sum(merged.states) + merged.silent
         return MergeReport(
-            len(merged.rules), states, merged.silent, tuple(sorted(kinds.items())), injected
+            len(merged.rules),
+            states,
+            merged.silent,
+            tuple(sorted(kinds.items())),
+            injected,
+            self._merge_steps + merged.silent,
         )
 
     def _offer(self, collab: _Offerable, merged: MergedSet) -> int:
@@ -942,6 +970,7 @@ def history_lines(report: CoevolutionReport) -> list[dict[str, Any]]:
         if report.merge is not None:
             extra["merged_rules"] = report.merge.rules
             extra["merge_states"] = report.merge.states
+            extra["merge_steps"] = report.merge.steps
             extra["merge_kinds"] = dict(report.merge.kinds)
             extra["injected"] = report.merge.injected
         out.append(report_line(COLLABORATION, report.collaboration, extra))

@@ -400,9 +400,12 @@ def check_checkpoint(ck: Any, run: RunFacts, where: str) -> None:
             where,
             "coevolution.last_merge",
             ("rules", "states", "silent", "kinds", "injected"),
+            ("steps",),
         )
         for key in ("rules", "states", "silent", "injected"):
             _int(co["last_merge"][key], where, f"coevolution.last_merge.{key}")
+        if "steps" in co["last_merge"]:
+            _int(co["last_merge"]["steps"], where, "coevolution.last_merge.steps", 0, 2**62)
         for j, kind in enumerate(
             _list(co["last_merge"]["kinds"], where, "coevolution.last_merge.kinds", 100)
         ):

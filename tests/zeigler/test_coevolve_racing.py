@@ -52,7 +52,7 @@ def test_every_instance_is_a_racer_and_the_first_merge_seeds_the_collaboration()
     assert isinstance(co.collaboration, Racer)
     assert co.provenance and all(i in co.collaboration.master for i in co.provenance)
     # the collaboration's race gets the scaled budget
-    assert co.collaboration.config.racing.episodes == 4 * CONFIG.racing.episodes
+    assert co.collaboration.config.racing.episodes == 8 * CONFIG.racing.episodes
     rep = co.step()
     assert rep.collaboration is not None and rep.collaboration.mode == "race"
     assert all(r.steps > 0 for _, r in rep.species)
