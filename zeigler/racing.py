@@ -121,6 +121,7 @@ class _Generation:
     race_cost: int = 0  # episodes the race has run
     rest: bool = False  # the next stage runs the survivors on all their problems left
     spent: dict[str, int] = field(default_factory=dict)  # episodes by round kind
+    power: tuple[int, float, int] | None = None  # best finalist: changed, their SD, pool
     half: int = 0  # the confirmation's half
     alive: list[_Candidate] = field(default_factory=list)
     finalists: list[_Candidate] = field(default_factory=list)
@@ -543,6 +544,8 @@ class Racer:
                 best = cand
         top = max(gen.finalists, key=lambda c: c.z)
         gen.best_z, gen.best_gain = top.z, top.confirm_gain
+        nz = np.array([v for v in top.confirm_diff.values() if v != 0.0])
+        gen.power = (int(nz.size), float(nz.std()) if nz.size > 1 else 0.0, len(pool))
         for cand in gen.finalists:
             if cand is not best:
                 self._tabu[_digest(cand.proposal.edit)] = gen.g
@@ -624,6 +627,9 @@ class Racer:
             "finalists": len(gen.finalists),
             "episodes": gen.episodes,
             "spent": dict(sorted(gen.spent.items())),
+            "confirm_changed": None if gen.power is None else gen.power[0],
+            "confirm_sd": None if gen.power is None else round(gen.power[1], 3),
+            "confirm_problems": None if gen.power is None else gen.power[2],
             "best_z": None if gen.best_z is None else round(gen.best_z, 3),
             "best_gain": None if gen.best_gain is None else round(gen.best_gain, 4),
         }

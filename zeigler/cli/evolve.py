@@ -36,6 +36,10 @@ HELP = "evolve species from seed rule files (one Zeigler each) and their merged 
 #: Generations of the default, short experiment (a few minutes on 2 cores); the
 #: dissertation's NO_OF_GENERATION is 800 (``--generations 800``).
 DEFAULT_GENERATIONS = 100
+#: Generations of the racing learner's default run: a generation races many candidates,
+#: and 30 of them with the shipped seeds take about three minutes on two cores
+#: (docs/results.md).
+DEFAULT_RACING_GENERATIONS = 30
 DEFAULT_SEED = 1
 #: Format tag of the evolve command's configuration and checkpoint.
 CONFIG_VERSION = "zeigler-evolve/1"
@@ -57,7 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--generations",
         type=whole_number(1, MAX_GENERATIONS),
-        help=f"generations to run in all (default {DEFAULT_GENERATIONS}; the dissertation ran 800)",
+        help=f"generations to run in all (default {DEFAULT_RACING_GENERATIONS} racing, "
+        f"{DEFAULT_GENERATIONS} for the dissertation's models; the dissertation ran 800)",
     )
     parser.add_argument(
         "--population",
@@ -220,7 +225,8 @@ def _new_run(args: argparse.Namespace) -> _Run:
     zcfg = _zeigler_config(args)
     coevo = CoevolutionConfig()
     seed = DEFAULT_SEED if args.seed is None else args.seed
-    generations = DEFAULT_GENERATIONS if args.generations is None else args.generations
+    default = DEFAULT_RACING_GENERATIONS if zcfg.model == "racing" else DEFAULT_GENERATIONS
+    generations = default if args.generations is None else args.generations
     sim = SimConfig()
     out = Path(args.out) if args.out else Path("runs") / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
