@@ -3,7 +3,7 @@
 Evolves the ``rules/avoid.rule`` species for G generations per run seed, then
 runs the evolved set, its seed set, a random rule set of the same size and the
 hand-written reactive controller on the same held-out maps (``--task`` and
-``--seed-file`` measure another species the same way) (SPEC D10: never a
+``--seed-file`` measure another species the same way) (docs/design.md D10: never a
 training score). Prints each figure also as a ratio to the reactive controller
 measured in the same run.
 
@@ -13,7 +13,7 @@ measured in the same run.
 
 ``--payoff progress`` (default) trains with the simulator's distance shaping
 (``SimConfig.distance_shaping``: a failed episode's payoff is scaled by the share
-of D9's minimum distance reached); ``spec`` trains on the SPEC §4 payoff. Held-out
+of D9's minimum distance reached); ``spec`` trains on the docs/design.md §4 payoff. Held-out
 figures always use the SPEC payoff.
 """
 

@@ -11,7 +11,7 @@ For each run seed: ``Coevolution`` as ``zeigler evolve rules/avoid.rule rules/tr
 builds it (every instance with ``coevolution_zeigler_config()`` and the changed
 configuration), ``--generations`` steps and the pending collaboration generation,
 then its ``collaboration.rule`` text — as the run directory would hold it — scored
-with ``zeigler run FILE --task combined --maps N`` (held-out maps, SPEC D10). With
+with ``zeigler run FILE --task combined --maps N`` (held-out maps, docs/design.md D10). With
 ``--config '{}'`` the figures are the main job's (docs/results.md). Prints the
 success per seed, their mean, and as references measured in the same run the
 reactive baseline's success on the same maps and the seed files' acting jointly

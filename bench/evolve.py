@@ -3,7 +3,7 @@
 Usage: ``.venv/bin/python bench/evolve.py [--short 30] [--full 800 | --no-full]
 [--points] [--quick] [--json]``
 
-The experiment (SPEC §6, dissertation 4.4): two species (``rules/avoid.rule``,
+The experiment (docs/design.md §6, dissertation 4.4): two species (``rules/avoid.rule``,
 ``rules/track.rule``) and their collaboration, 1024-rule master sets, 800
 generations, MAX_STEP 100, the default number of problems. This script
 
@@ -50,7 +50,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 SEED_FILES = (REPO / "rules" / "avoid.rule", REPO / "rules" / "track.rule")
-FULL_GENERATIONS = 800  # NO_OF_GENERATION (SPEC §6)
+FULL_GENERATIONS = 800  # NO_OF_GENERATION (docs/design.md §6)
 SHORT_GENERATIONS = 30
 #: In-process figures are CPU seconds of this process: on a shared machine they are far
 #: steadier than wall time, and equal to it on an idle core (the runs are single-threaded).

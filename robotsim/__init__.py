@@ -1,4 +1,4 @@
-"""robotsim: a 2-D robot with sonar and object sensors tracking a moving object (SPEC §4).
+"""robotsim: a 2-D robot with sonar and object sensors tracking a moving object (docs/design.md §4).
 
 Importing the package loads numpy only; matplotlib is imported when a picture is drawn,
 and gymnasium when ``robotsim.RobotSimEnv`` (``robotsim.gym_env``) is first used.

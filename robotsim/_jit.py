@@ -1,5 +1,5 @@
-"""Optional numba kernels for the simulator's hot loops: the ray walk (SPEC §2), the
-object's path (SPEC D11) and the batch simulator's per-step work (SPEC §2, §4):
+"""Optional numba kernels for the simulator's hot loops: the ray walk (docs/design.md §2), the
+object's path (docs/design.md D11) and the batch simulator's per-step work (docs/design.md §2, §4):
 :func:`observe_kernel` / :func:`object_obs_kernel` for ``BatchSim.observe`` and
 :func:`step_kernel` / :func:`loss_kernel` for ``BatchSim.step``, each pair with numpy's
 ``arctan2`` called between them (numpy's SIMD arctan2 is not libm's here).
@@ -480,7 +480,7 @@ def observe_kernel(
     distance) into ``offset`` ``(3, len(idx))``. ``sonar`` is ``(range_of_sensor,
     noise_sd, miss_prob, ghost_prob)`` as floats. Each sonar ray is the walk
     (:func:`_walk_one`) along ``cos((h + offset) * DEG)``; a cell reads the least of its
-    rays, then noise and :func:`_quantise` as in the numpy code (SPEC §2).
+    rays, then noise and :func:`_quantise` as in the numpy code (docs/design.md §2).
     """
     ns = ray_offsets.shape[0] // rays_per_cell
     rng = sonar[0]

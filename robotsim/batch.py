@@ -1,4 +1,4 @@
-"""B episodes stepped in lockstep as numpy arrays, and ``run_episodes`` (SPEC §4).
+"""B episodes stepped in lockstep as numpy arrays, and ``run_episodes`` (docs/design.md §4).
 
 Per step t: observe (sensors at time t) → the controller acts → speed and heading
 change within the limits → the robot moves along its heading unless the swept
@@ -75,7 +75,7 @@ class EpisodeResults:
     """Outcome of B episodes.
 
     Attributes:
-        payoff: ``(B,)`` SPEC §4 payoff.
+        payoff: ``(B,)`` docs/design.md §4 payoff.
         success: ``(B,)`` the task was done for MAX_STEP steps.
         steps_survived: ``(B,)`` steps completed before failing (MAX_STEP on success).
         failure: ``(B,)`` int8 :class:`~robotsim.tasks.Failure` codes.
@@ -495,7 +495,7 @@ def run_episodes(
     *,
     record: bool = False,
 ) -> EpisodeResults:
-    """Run one episode per seed, all in lockstep, with ``controller`` (SPEC §4).
+    """Run one episode per seed, all in lockstep, with ``controller`` (docs/design.md §4).
 
     ``task`` is one task for every episode or one per episode. Episode i's world,
     object path, robot start, sensor noise and controller stream

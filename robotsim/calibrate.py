@@ -1,4 +1,4 @@
-"""Calibration tables: baseline success over densities and object settings (SPEC D3, D9, D11).
+"""Calibration tables: baseline success over densities and object settings (design.md D3, D9, D11).
 
 Run ``python -m robotsim.calibrate --episodes 1000 --out docs/calibration.md``; if the file
 has the BEGIN/END markers only the text between them is replaced. Seeds are held out
@@ -78,7 +78,7 @@ def calibration_table(
 
 
 def object_table(episodes: int, base: SimConfig | None = None) -> list[Cell]:
-    """SPEC D11: the reactive tracker under other object-sensor widths and object motions."""
+    """design.md D11: the reactive tracker under other object-sensor widths and object motions."""
     cfg0 = base or SimConfig()
     variants = {
         "default": {},
@@ -115,7 +115,9 @@ def to_markdown(cells: Sequence[Cell], first: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Print (or write) the calibration tables as Markdown."""
-    p = argparse.ArgumentParser(description="Calibration tables for robotsim (SPEC D3, D9, D11).")
+    p = argparse.ArgumentParser(
+        description="Calibration tables for robotsim (design.md D3, D9, D11)."
+    )
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument(
         "--densities", type=float, nargs="+", default=[0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3]
@@ -151,11 +153,11 @@ def main(argv: list[str] | None = None) -> int:
             "",
             to_markdown(dens, "density"),
             "",
-            "Densities where the reactive controller is within SPEC D3's band on `combined`"
+            "Densities where the reactive controller is within design.md D3's band on `combined`"
             f" (50–80%) and >= 95% on `avoid`: {', '.join(ok) or 'none'}."
             f" Default density: {cfg.obstacle_density:.2f}.",
             "",
-            "## Object sensors and object motion (SPEC D11), reactive controller,"
+            "## Object sensors and object motion (docs/design.md D11), reactive controller,"
             f" density {cfg.obstacle_density:.2f}",
             "",
             to_markdown(obj, "variant"),

@@ -1,10 +1,10 @@
-"""All simulator parameters in one frozen dataclass (SPEC §2, §4; dissertation section 4.4).
+"""All simulator parameters in one frozen dataclass (design.md §2, §4; dissertation section 4.4).
 
 Defaults are the dissertation's ``#define``s where it gives one, and the calibrated
-choices of ``docs/calibration.md`` where it does not (SPEC D3, D9, D11).
+choices of ``docs/calibration.md`` where it does not (docs/design.md D3, D9, D11).
 
 Conventions: the world's y axis points up; headings are degrees counter-clockwise
-from +x, so a negative ``change_in_angle`` turns clockwise (SPEC §2). Sensor 1 of a
+from +x, so a negative ``change_in_angle`` turns clockwise (docs/design.md §2). Sensor 1 of a
 fan is its leftmost (most counter-clockwise) cell, sensor N its rightmost.
 """
 
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 __all__ = ["ACTION_NAMES", "OBS_NAMES", "SimConfig", "SimConfigError", "obs_names"]
 
-#: Action column order (SPEC §2), identical to ``zeigler.robot_schema``.
+#: Action column order (docs/design.md §2), identical to ``zeigler.robot_schema``.
 ACTION_NAMES: tuple[str, str] = ("change_in_speed", "change_in_angle")
 
 
@@ -30,7 +30,7 @@ class SimConfig:
     Distances are world units, angles degrees, times steps.
     """
 
-    # World (dissertation MAXX, MAXY, OBSTACLE_PROBABILITY; SPEC D3)
+    # World (dissertation MAXX, MAXY, OBSTACLE_PROBABILITY; docs/design.md D3)
     maxx: int = 400
     maxy: int = 400
     cell_size: int = 20
@@ -59,13 +59,13 @@ class SimConfig:
     sonar_noise_sd: float = 2.5
     sonar_miss_prob: float = 0.02
     sonar_ghost_prob: float = 0.01
-    # Object sensors (NO_OF_OBJECT_SENSORS; width per sensor SPEC D11)
+    # Object sensors (NO_OF_OBJECT_SENSORS; width per sensor docs/design.md D11)
     no_of_object_sensors: int = 3
     object_sensor_width: float = 30.0
     object_sensor_range: int = 200
     object_noise_sd: float = 2.5
     object_miss_prob: float = 0.02
-    # Moving object (SPEC D11)
+    # Moving object (docs/design.md D11)
     object_speed: float = 6.0
     object_start_distance: tuple[float, float] = (60.0, 100.0)
     object_start_heading_jitter: float = 30.0
@@ -75,7 +75,7 @@ class SimConfig:
     object_lookahead: float = 80.0
     object_probe_angle: float = 30.0
     object_wall_margin: float = 15.0
-    # Episodes and tasks (MAX_STEP; SPEC D9)
+    # Episodes and tasks (MAX_STEP; docs/design.md D9)
     max_step: int = 100
     min_distance: float = 150.0
     #: scale a failed avoid/combined episode's payoff by the share of min_distance reached
@@ -105,7 +105,7 @@ class SimConfig:
         if self.object_sensor_width * self.no_of_object_sensors > 360.0:
             problems.append("object sensors cover more than 360 degrees")
         if not 0.0 <= self.object_speed < self.max_speed:
-            problems.append("object_speed must be below max_speed (SPEC §4)")
+            problems.append("object_speed must be below max_speed (docs/design.md §4)")
         for name in ("sonar_miss_prob", "sonar_ghost_prob", "object_miss_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 problems.append(f"{name} is not a probability")

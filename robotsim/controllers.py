@@ -1,4 +1,4 @@
-"""Controller protocols, adapters, and the baseline controllers (SPEC §7).
+"""Controller protocols, adapters, and the baseline controllers (docs/design.md §7).
 
 A :class:`BatchController` drives B episodes at once from ``(B, n_obs)`` int64
 observations; a single-episode :class:`Controller` maps one observation (sensor name →

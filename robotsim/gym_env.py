@@ -4,7 +4,7 @@ Observations are the int64 sensor vector in ``obs_names(config)`` order. Actions
 ``MultiDiscrete([3, 3], start=[-1, -1])``: ``(k_speed, k_angle)`` in {-1, 0, 1}² meaning
 ``k_speed * CHANGE_IN_SPEED`` and ``k_angle * MAX_ANGLE_CHANGE`` (use
 :meth:`RobotSimEnv.encode_action` for raw schema values). The reward is 0 until the
-episode ends, then the SPEC §4 payoff.
+episode ends, then the docs/design.md §4 payoff.
 """
 
 from __future__ import annotations

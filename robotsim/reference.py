@@ -138,7 +138,7 @@ def run_episode(
     seed: SeedLike,
     config: SimConfig | None = None,
 ) -> EpisodeResult:
-    """Run one episode with plain Python stepping (SPEC §4); same rules as ``run_episodes``.
+    """Run one episode with plain Python stepping (design.md §4); same rules as ``run_episodes``.
 
     A :class:`BatchController` is wrapped with B = 1 and reset with the episode's own
     stream, the one ``run_episodes`` gives this seed in any batch.

@@ -1,4 +1,4 @@
-"""Robot kinematics: actions clipped onto the schema grid, one step of speed/heading (SPEC §2)."""
+"""Robot kinematics: actions clipped onto the grid, one step of speed/heading (design.md §2)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def apply_action(
     *,
     clipped: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """New ``(speed, heading, turn)`` after clipped ``actions`` (SPEC §2).
+    """New ``(speed, heading, turn)`` after clipped ``actions`` (docs/design.md §2).
 
     Speed stays in 0..MAX_SPEED; heading is wrapped to [0, 360); ``turn`` is the
     change_in_angle actually applied (the ``last_turn`` sensor). ``clipped=True``

@@ -1,4 +1,4 @@
-"""Vectorised sensing: grid ray casting, sonar and object sensors, noise, quantisation (SPEC §2).
+"""Vectorised sensing: ray casting, sonar and object sensors, noise, quantisation (design.md §2).
 
 Ray casting walks each ray cell by cell over the obstacle grid (Amanatides–Woo
 traversal), for all episodes × rays at once; the area outside the map is a ring of

@@ -1,4 +1,4 @@
-"""One random stream per episode for the controller, so no result depends on the batch (SPEC §4).
+"""One random stream per episode for the controller: no result depends on the batch (design.md §4).
 
 An episode's world, start, object path and sensor noise come from children 0-3 of
 its seed (:mod:`robotsim.world`); the controller's stream is child 4. A controller

@@ -1,4 +1,4 @@
-"""The moving object: a smooth path through free space, computed ahead for B episodes (SPEC D11).
+"""The moving object: a smooth path through free space, computed ahead for B episodes (D11).
 
 The object ignores the robot, so its whole path is part of the episode's scenario. Its
 turning rate is persistent (an AR(1) process with bounded rate), it turns away from

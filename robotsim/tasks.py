@@ -1,4 +1,4 @@
-"""The three tasks, their failure reasons and the episode payoff (SPEC §4, D9; section 4.3.1)."""
+"""The three tasks, their failure reasons and the episode payoff (design.md §4, D9)."""
 
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def payoff(
     *,
     progress: np.ndarray | float = 1.0,
 ) -> np.ndarray:
-    """Episode payoff: 1.0 on success, else ``0.5 * n / (MAX_STEP - 1) * progress`` (SPEC §4).
+    """Episode payoff: 1.0 on success, else ``0.5 * n / (MAX_STEP - 1) * progress`` (design.md §4).
 
     ``n`` is capped at MAX_STEP - 1, so a failed episode never scores above 0.5.
     ``progress`` (1 by default, which is the dissertation's formula) is the share of

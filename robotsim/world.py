@@ -1,4 +1,4 @@
-"""Seeded episode scenarios: obstacle grid, robot start, object path and sensor noise (SPEC §4).
+"""Seeded episode scenarios: obstacles, robot start, object path, sensor noise (design.md §4).
 
 Everything random about an episode is drawn here from that episode's own seed, so an
 episode gives the same result in any batch. The batched simulator and the plain
@@ -277,7 +277,7 @@ def _generate(
     rh = config.initial_angle + config.start_heading_jitter * (2.0 * start_u[:, 1] - 1.0)
     dmin, dmax = config.object_start_distance
     od = dmin + (dmax - dmin) * start_u[:, 2]
-    # Start the object inside the middle half of the central object-sensor view (SPEC D11).
+    # Start the object inside the middle half of the central object-sensor view (design.md D11).
     spread = 0.25 * config.object_sensor_width
     orel = spread * (2.0 * start_u[:, 3] - 1.0)
     oang = (rh + orel) * _DEG

@@ -1,4 +1,4 @@
-"""Optional numba kernel for the batched matcher's hot call (SPEC §3 match step).
+"""Optional numba kernel for the batched matcher's hot call (docs/design.md §3 match step).
 
 :meth:`rulelang.matcher.CompiledMatcher.match_batch` is called once per simulator step
 for every rule set in a batch; its numpy version makes a dozen small calls, so at the

@@ -1,4 +1,4 @@
-"""Immutable AST of the rule language (SPEC §1): rule sets, rules, conditions, actions.
+"""Immutable AST of the rule language (docs/design.md §1): rule sets, rules, conditions, actions.
 
 Every node is a frozen, slotted dataclass. Source positions live in a ``span``
 field that takes no part in equality, so two rules that say the same thing are
@@ -68,7 +68,7 @@ class Span:
 
 @dataclass(frozen=True, slots=True)
 class Condition:
-    """``(sensor is [lo hi])``: holds when ``lo <= reading <= hi`` (SPEC §1)."""
+    """``(sensor is [lo hi])``: holds when ``lo <= reading <= hi`` (docs/design.md §1)."""
 
     sensor: str
     lo: int
@@ -117,7 +117,7 @@ class Setting:
 
 @dataclass(frozen=True, slots=True)
 class Action:
-    """What a rule does in one time step: one or more settings at once (SPEC §3)."""
+    """What a rule does in one time step: one or more settings at once (docs/design.md §3)."""
 
     settings: tuple[Setting, ...]
     span: Span | None = field(default=None, compare=False, repr=False)
@@ -139,7 +139,7 @@ class Rule:
 
     ``actions`` is the sequence performed over successive steps; it has one
     element except for rules made by the original model's and-combination
-    (SPEC §3, dissertation 3.2.4). A sensor the rule does not mention is don't
+    (docs/design.md §3, dissertation 3.2.4). A sensor the rule does not mention is don't
     care.
     """
 
@@ -155,7 +155,7 @@ class Rule:
 
     @property
     def complexity(self) -> int:
-        """Number of conditions plus number of settings over all actions (SPEC D5)."""
+        """Number of conditions plus number of settings over all actions (docs/design.md D5)."""
         return len(self.conditions) + sum(len(a.settings) for a in self.actions)
 
     def condition_for(self, sensor: str) -> Condition | None:

@@ -1,10 +1,10 @@
-"""The production system (SPEC §3): match → conflict resolution → act, frozen states, statistics.
+"""The production system (design.md §3): match → resolve conflicts → act, frozen states, statistics.
 
 :class:`Engine` decides one state at a time (:meth:`Engine.decide`, used by
 ``zeigler explain`` and traces); :class:`rulelang.inference.BatchInference`
 runs many episodes in lock-step with numpy, keeping per-episode action
 sequences and the firing statistics f_ip / tf_p that credit assignment needs
-(SPEC §5.2).
+(docs/design.md §5.2).
 
 Semantics (the places the dissertation leaves open):
 
@@ -63,7 +63,7 @@ __all__ = [
 
 
 class FrozenPolicy(enum.StrEnum):
-    """What to do when no rule of the current set matches (SPEC §3)."""
+    """What to do when no rule of the current set matches (docs/design.md §3)."""
 
     RECURSION = "recursion"
     PARTIAL = "partial"
@@ -72,7 +72,7 @@ class FrozenPolicy(enum.StrEnum):
 
 @dataclass(frozen=True, slots=True)
 class CoverConfig:
-    """How covering builds a rule for a frozen state (SPEC §3, dissertation 4.2.2).
+    """How covering builds a rule for a frozen state (docs/design.md §3, dissertation 4.2.2).
 
     The rule conditions on every schema sensor not in ``exclude`` whose reading is
     present and inside the domain's range. Its interval is the domain value equal
@@ -273,7 +273,7 @@ class Engine:
         *,
         u: float | None = None,
     ) -> Decision:
-        """Match, resolve conflicts and handle a frozen state for one state (SPEC §3).
+        """Match, resolve conflicts and handle a frozen state for one state (docs/design.md §3).
 
         Args:
             state: sensor readings by name (missing sensor: rules on it do not match).
@@ -315,7 +315,7 @@ class Engine:
         *,
         u: float | None = None,
     ) -> Decision:
-        """The decision for a state no current-set rule matches (SPEC §3 frozen state):
+        """The decision for a state no current-set rule matches (docs/design.md §3 frozen state):
         the policy's answer — nothing, partial matching, the R0 subtask or covering.
 
         :meth:`decide` calls it after matching; a caller that already knows no rule

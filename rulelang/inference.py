@@ -1,4 +1,4 @@
-"""Batched inference over many episodes in lock-step (SPEC §3), with the f_ip / tf_p statistics.
+"""Batched inference over many episodes in lock-step (design.md §3), with f_ip / tf_p statistics.
 
 The semantics (frozen states, covering, sequences, random numbers) are those of
 :mod:`rulelang.engine`; :class:`BatchInference` applies them with numpy to B
@@ -28,7 +28,7 @@ class EpisodeRngs(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class InferenceStats:
-    """Firing counts of a batch run (SPEC §3, §5.2: f_ip and tf_p).
+    """Firing counts of a batch run (docs/design.md §3, §5.2: f_ip and tf_p).
 
     Entry ``i`` is ``rules[i]`` with ``origin[i]``: ``"set"`` for the problem-space
     rules the run started with (entries ``0 .. n_set-1``, in the engine's order),
@@ -56,7 +56,7 @@ class InferenceStats:
 
 
 class BatchInference:
-    """Lock-step inference for ``n_episodes`` episodes (SPEC §3), vectorised with numpy.
+    """Lock-step inference for ``n_episodes`` episodes (docs/design.md §3), vectorised with numpy.
 
     Episodes are independent: a covering rule joins the current set of the
     episode that made it (an engine of its own for that episode), and with

@@ -1,4 +1,4 @@
-"""Rule matching for the inference engine (SPEC §3): compiled bitset matcher, plain reference.
+"""Rule matching for the inference engine (design.md §3): compiled bitset matcher, plain reference.
 
 :class:`CompiledMatcher` precomputes, for every sensor a rule conditions on, the
 "segments" of the value line on which the set of rules satisfied by that sensor
@@ -49,7 +49,7 @@ _DENSE_LIMIT = 1 << 16
 
 
 class Strategy(enum.StrEnum):
-    """Conflict-resolution strategies (SPEC §3).
+    """Conflict-resolution strategies (docs/design.md §3).
 
     - ``STRENGTH``: the matching rule of highest strength; ties by original order.
     - ``SPECIFICITY``: most conditions, then highest strength, then original order.
@@ -199,7 +199,7 @@ def lowest_set_bit(words: np.ndarray) -> np.ndarray:
 
 
 class CompiledMatcher:
-    """Bitset index of a rule sequence over a schema's sensors (SPEC §3 match step).
+    """Bitset index of a rule sequence over a schema's sensors (docs/design.md §3 match step).
 
     Args:
         rules: the rules; results are indices into this sequence.

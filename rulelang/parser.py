@@ -1,4 +1,4 @@
-"""Parser of the rule language: text to the checked AST, and every error of a file (SPEC §1).
+"""Parser of the rule language: text to the checked AST, and every error of a file (design.md §1).
 
 The grammar (``rulelang/grammars/rule.lark``) and Lark's errors are handled in
 :mod:`rulelang.syntax`. Each rule is checked as soon as it is parsed and only the
@@ -168,11 +168,11 @@ def _parse_all(text: str, file: str, schema: Schema | None) -> tuple[RuleSet, _H
 
 
 def parse(text: str, *, file: str = "<string>", schema: Schema | None = None) -> RuleSet:
-    """Parse rule text into a :class:`RuleSet` (SPEC §1).
+    """Parse rule text into a :class:`RuleSet` (docs/design.md §1).
 
     Without a schema, checks syntax and structure (see :mod:`rulelang.validate`);
     with one, also names and values against ``schema.for_rule_set(...)``, and
-    returns the rules with aliases resolved to canonical names (SPEC D2).
+    returns the rules with aliases resolved to canonical names (docs/design.md D2).
 
     Raises:
         RuleSyntaxError: at the first syntax error (RuleLimitError: past a limit).

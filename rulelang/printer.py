@@ -1,4 +1,4 @@
-"""The canonical text form of rules and rule sets (SPEC §1): ``parse(format(x)) == x``.
+"""The canonical text form of rules and rule sets (docs/design.md §1): ``parse(format(x)) == x``.
 
 One form only: conditions one per line in AST order, all settings of an action
 on one line, each further step of a sequence on an ``and then`` line, the

@@ -1,4 +1,4 @@
-"""Schemas: the discrete domains of the sensors and control variables of rules (SPEC §2).
+"""Schemas: the discrete domains of the sensors and control variables of rules (docs/design.md §2).
 
 A schema knows nothing of robots: the robot's schema is built by
 ``zeigler.robot_schema`` from the simulator's parameters. A rule file may also
@@ -93,7 +93,7 @@ class Variable:
 class Schema:
     """Sensors (left-hand side) and control variables (right-hand side) with their domains.
 
-    ``aliases`` maps accepted synonyms to canonical names (SPEC D2:
+    ``aliases`` maps accepted synonyms to canonical names (docs/design.md D2:
     ``change_in_direction`` → ``change_in_angle``). Sensor order is the order of
     columns in batched state arrays.
     """

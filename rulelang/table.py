@@ -1,4 +1,4 @@
-"""The dissertation's compact rule table (section 4.4.1): a second format for rules (SPEC §1).
+"""The dissertation's compact rule table (section 4.4.1): a second format for rules (design.md §1).
 
 A table file::
 

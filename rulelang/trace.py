@@ -1,4 +1,4 @@
-"""Per-step records of a single-episode inference run (SPEC §3) and their rich rendering."""
+"""Per-step records of a single-episode inference run (design.md §3) and their rich rendering."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Checks of a parsed rule set: structure, and names and values against a schema (SPEC §1, D1, D2).
+"""Checks of a parsed rule set: its structure, its names and values against a schema (D1, D2).
 
 Two kinds of check, both reporting *every* error with its position:
 
@@ -297,7 +297,7 @@ class _Names:
     def resolve(
         self, name: str, *, action: bool, rep: _Reporter, place: object, index: int
     ) -> tuple[str, Variable | None]:
-        """The canonical name (SPEC D2 aliases) and its variable; an unknown name is reported
+        """The canonical name (design.md D2 aliases) and its variable; an unknown name is reported
         at ``place.name``."""
         canon = self.aliases.get(name, name)
         var = (self.actions if action else self.sensors).get(canon)
@@ -561,7 +561,7 @@ def raise_errors(errors: Sequence[SourceError]) -> None:
 def validate(
     rule_set: RuleSet, schema: Schema | None = None, *, source: SourceMap | None = None
 ) -> RuleSet:
-    """Check ``rule_set`` and return it with aliases resolved to canonical names (SPEC D2).
+    """Check ``rule_set`` and return it with aliases resolved to canonical names (design.md D2).
 
     Raises:
         RuleSemanticError: for a single error.

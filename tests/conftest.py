@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="session")
 def schema() -> Schema:
-    """The robot's schema (SPEC §2), as rule files are checked against by default."""
+    """The robot's schema (docs/design.md §2), as rule files are checked against by default."""
     return robot_schema()
 
 

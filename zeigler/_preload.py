@@ -1,6 +1,6 @@
 """Importing this module warms a worker process up: it loads everything an evaluation uses.
 
-``zeigler.parallel`` names it as the fork server's preload (issue 7): the server imports
+``zeigler.parallel`` names it as the fork server's preload: the server imports
 it once, in parallel with the main process's own start-up, and every local worker is
 forked from that warm server. A fresh worker then needs no imports and no loading of the
 compiled kernels (numba's on-disk cache) before its first job — nor does a replacement

@@ -1,4 +1,4 @@
-"""Cooperative coevolution: one Zeigler per species plus the collaboration (SPEC §6).
+"""Cooperative coevolution: one Zeigler per species plus the collaboration (docs/design.md §6).
 
 Per generation (:meth:`Coevolution.step`):
 
@@ -97,10 +97,10 @@ HELD_OUT_KEY = 9
 #: ZeiglerConfig changes a coevolution makes for every instance (``zeigler evolve`` with two
 #: or more seed files; :func:`coevolution_zeigler_config`): best mode searches around the
 #: best-so-far set, which runs with the strengths it was accepted with. Held-out
-#: collaboration success over 24 run seeds, 41.1% against 37.6% with SPEC §5's best mode
-#: (the fourth session's track seed; with the fifth's, 56.2% both, run seeds 1-8);
-#: one species alone keeps SPEC §5's (better from a weak seed; docs/fidelity.md,
-#: "Coevolution — the fourth session").
+#: collaboration success over 24 run seeds, 41.1% against 37.6% with design.md §5's best
+#: mode (with an earlier track seed; with the current one, 56.2% both, run seeds 1-8);
+#: one species alone keeps docs/design.md §5's (better from a weak seed; docs/fidelity.md,
+#: "Coevolution: the track seed, and search around the incumbent").
 COEVOLUTION_SEARCH: Mapping[str, str] = {"best_mode": "incumbent", "strength_from": "incumbent"}
 
 Remerge = Literal["on-change", "every"]
@@ -145,8 +145,7 @@ class CoevolutionConfig:
         merge_problems: combined-task episodes the representatives run together
             to collect the states they are merged on (100: the merged set then acts
             nearly as the representatives do together; held-out collaboration success
-            61.3% against 56.2% with 10, docs/fidelity.md "Coevolution — the fifth
-            session").
+            61.3% against 56.2% with 10, docs/fidelity.md "Coevolution: a tracker that does not speed up into obstacles").
         feedback_weight: factor on the collaboration credit fed back to species rules.
         remerge: ``"on-change"`` (when a species' best-so-far changed) or ``"every"``
             generation.
@@ -177,7 +176,7 @@ class CoevolutionConfig:
             collaboration set replaces the best-so-far only when its paired re-test
             gain is this many standard errors (2: held-out success over run seeds 1–8
             73.8% against 72.8% with 0 and no run below 72%, docs/fidelity.md
-            "Coevolution — the sixth session").
+            "Coevolution: a tracker that slows beside the object").
     """
 
     merge_problems: int = 100
@@ -505,7 +504,7 @@ class Coevolution:
     def step(self) -> CoevolutionReport:
         """One generation of every species, with the collaboration's pending generation.
 
-        The collaboration runs one generation behind the species (issue 7): its
+        The collaboration runs one generation behind the species: its
         generation g uses the merge made after the species' generation g, and is
         evaluated in one batch with the species' generation g + 1, which does not
         depend on it. Then the collaboration concludes and feeds its credit back
@@ -818,7 +817,7 @@ def _inject(z: Zeigler, rules: Sequence[Rule]) -> tuple[int, ...]:
 
     The rules run in the next generation alongside the selected ones, so they get
     a rating and can be selected from then on (a rule that only sat in the master
-    set would have no rating, SPEC D6).
+    set would have no rating, docs/design.md D6).
     """
     if not rules:
         return ()
@@ -881,7 +880,7 @@ class RobotStateCollector:
 def fallback_rules(best: Sequence[Rule], r0: Sequence[Rule]) -> tuple[Rule, ...]:
     """R0 as rules to append to ``best`` so the file alone acts as ``best`` did with R0.
 
-    In training a frozen state runs the subtask with R0 before covering (SPEC §3);
+    In training a frozen state runs the subtask with R0 before covering (docs/design.md §3);
     ``zeigler run`` evaluates a file with R0 = the file itself, so a set that
     relied on R0 would cover with random actions instead. Appended at strength 0
     after every rule of ``best`` (strengths are >= 0 and ties go to the earlier

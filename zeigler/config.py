@@ -1,4 +1,4 @@
-"""The configuration of one Zeigler adaptive system (SPEC §5, decisions D4-D8, D10)."""
+"""The configuration of one Zeigler adaptive system (docs/design.md §5, decisions D4-D8, D10)."""
 
 from __future__ import annotations
 
@@ -142,9 +142,9 @@ class ZeiglerConfig:
             parameters), or the dissertation's loop: ``"original"`` (fixed problem
             set, and-combination, action sequences) or ``"modified"`` (fresh problems
             each generation, one action per rule), dissertation 3.2 / 3.3.
-        max_population: size of the first master set (MAX_POPULATION, SPEC §5).
+        max_population: size of the first master set (MAX_POPULATION, docs/design.md §5).
         problem_space_size: initial and maximum M, the size of the problem space
-            r_g selected from the master set (SPEC D8).
+            r_g selected from the master set (docs/design.md D8).
         p_best: P, best mode takes the M+P best-rated rules, reduced to M.
         p_random: P_c, experimental mode adds P_c random master rules.
         mutation: probability that a generated rule has its action replaced (0.25).
@@ -152,18 +152,18 @@ class ZeiglerConfig:
         and_combination: probability that a crossed pair is also and-combined
             (original model only).
         weeding_period: W, weed every W generations.
-        weeding_k: K, the weeding bound is ``K / generation`` (SPEC D4/D6).
-        incubation: generations a new rule is spared from weeding (SPEC D6).
+        weeding_k: K, the weeding bound is ``K / generation`` (docs/design.md D4/D6).
+        incubation: generations a new rule is spared from weeding (docs/design.md D6).
         problems: training problems per generation (|P|).
         retest_problems: fresh problems a candidate best-so-far is re-tested on (D10).
         accept_z: a candidate replaces the best-so-far only if its paired re-test gain
             exceeds this many standard errors of the per-problem differences (0: any
-            gain; D10, docs/fidelity.md "Coevolution — the sixth session").
+            gain; D10, docs/fidelity.md "Coevolution: a tracker that slows beside the object").
         max_step: episode length the task is built with (MAX_STEP).
         new_rule_strength: a new rule starts at strength 0 or its parent's (D7).
         max_conditions: most conditions of a random first-population rule.
         strength_from: what a rule's strength (conflict-resolution order) is the
-            normalised value of: its ``rating`` (SPEC D7) or its ``utility``,
+            normalised value of: its ``rating`` (docs/design.md D7) or its ``utility``,
             credit per unit of utilization (docs/fidelity.md D7); ``incumbent``:
             the rules of the best-so-far set keep the strengths they ran with
             there (D10: the set that was accepted is the set that runs again),
@@ -175,7 +175,7 @@ class ZeiglerConfig:
             first-population rules up to M (``"random"``) or the seed rules alone
             (``"seed"``; M then starts at the seed's size).
         best_mode: what best mode selects: the M+P best-rated rules reduced to M
-            (``"rated"``, SPEC §5) or the best-so-far set's rules, topped up by
+            (``"rated"``, docs/design.md §5) or the best-so-far set's rules, topped up by
             rating when weeding took some (``"incumbent"``: best mode then tries the
             new rules against the accepted set; docs/fidelity.md "First population"; a
             coevolution sets it, zeigler.coevolve.COEVOLUTION_SEARCH).

@@ -2,7 +2,7 @@
 
 :class:`RuleController` runs ``rulelang.inference.BatchInference`` on the
 simulator's observations (columns in ``robot_schema`` sensor order) and keeps
-the run's firing statistics for credit assignment (SPEC §3, §5).
+the run's firing statistics for credit assignment (docs/design.md §3, §5).
 """
 
 from __future__ import annotations

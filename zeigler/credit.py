@@ -1,4 +1,4 @@
-"""Credit assignment, exactly the formulas of SPEC §5 (dissertation 3.2.3) on the D4 percent scale.
+"""Credit assignment: the formulas of design.md §5 (dissertation 3.2.3), on the D4 percent scale.
 
 With P problems and n rules: ``u_ip = f_ip / tf_p``;
 ``C_ip = (3*C_p - 0.1*complexity(r_i)) * u_ip``; ``C_ig = Σ_p C_ip``;
@@ -26,7 +26,7 @@ __all__ = [
 
 
 def problem_credit(payoff: np.ndarray) -> np.ndarray:
-    """C_p = 100 * payoff (SPEC D4), shape (P,)."""
+    """C_p = 100 * payoff (docs/design.md D4), shape (P,)."""
     return 100.0 * np.asarray(payoff, dtype=np.float64)
 
 
@@ -52,7 +52,7 @@ def rule_credit(
 
     Args:
         credit_p: C_p per problem, shape (P,).
-        complexity: complexity(r_i) per rule, shape (n,) (SPEC D5).
+        complexity: complexity(r_i) per rule, shape (n,) (docs/design.md D5).
         firings: f_ip, shape (P, n).
         total: tf_p, shape (P,).
     """
@@ -91,5 +91,5 @@ def paired_gain_significant(candidate: np.ndarray, incumbent: np.ndarray, z: flo
 
 
 def complexities(rules: Sequence[Rule]) -> np.ndarray:
-    """complexity(r_i) for each rule (conditions + settings, SPEC D5)."""
+    """complexity(r_i) for each rule (conditions + settings, docs/design.md D5)."""
     return np.array([r.complexity for r in rules], dtype=np.int64)

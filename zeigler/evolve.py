@@ -1,9 +1,9 @@
-"""One species' Zeigler adaptive system: the generation loop of SPEC §5 (dissertation 3.2, 3.3).
+"""One species' Zeigler adaptive system: the generation loop of design.md §5 (dissertation 3.2-3.3).
 
 Per generation g: run the problem space r_g on the problems, assign credit to
 its rules (and to the covering rules the engine made), compare its CR with the
 best-so-far and, if better on training, re-test both on the same fresh problems
-before accepting it (SPEC D10); weed every W generations; select r_{g+1} in the
+before accepting it (docs/design.md D10); weed every W generations; select r_{g+1} in the
 alternate mode; generate new rules from it. All randomness comes from one
 ``SeedSequence``: problem seeds are derived from (kind, generation) so they do
 not depend on how many numbers were drawn before, and the generator used for
@@ -43,8 +43,8 @@ from zeigler.weeding import weed
 
 __all__ = ["STATE_FORMAT", "GenerationReport", "Zeigler", "normalised_strengths"]
 
-#: /2 (fourth session): seed rules fire in their file's order on equal strengths, so a
-#: state saved before would not resume as it ran
+#: /2: seed rules fire in their file's order on equal strengths (a state of format /1
+#: would not resume as it ran)
 STATE_FORMAT = "zeigler-species/2"
 
 Mode = Literal["best", "experimental"]
@@ -81,7 +81,7 @@ class _Rounds:
 
 
 def normalised_strengths(ratings: dict[int, float]) -> dict[int, float]:
-    """Ratings mapped linearly onto 0..1 (lowest -> 0, highest -> 1), rounded (SPEC D7)."""
+    """Ratings mapped linearly onto 0..1 (lowest -> 0, highest -> 1), rounded (design.md D7)."""
     if not ratings:
         return {}
     lo, hi = min(ratings.values()), max(ratings.values())
@@ -98,7 +98,7 @@ def _firing_key(e: MasterRule) -> tuple[float, int, bool, int]:
 
 
 class Zeigler:
-    """One species evolving under Zeigler's adaptive system (SPEC §5).
+    """One species evolving under Zeigler's adaptive system (docs/design.md §5).
 
     Attributes:
         name: species name.
@@ -186,7 +186,7 @@ class Zeigler:
         return tuple(e.rule_id for e in entries), tuple(e.rule for e in entries)
 
     def step(self) -> GenerationReport:
-        """Run one full generation (SPEC §5 steps 1-6) and return its report."""
+        """Run one full generation (docs/design.md §5 steps 1-6) and return its report."""
         while reqs := self.ask():
             self.tell(evaluate_requests(reqs))
         return self.end_generation()
@@ -235,7 +235,7 @@ class Zeigler:
         return EvalRequest(self.task, rules, self.r0, tuple(self.training_seeds(g)))
 
     def absorb(self, ev: Evaluation) -> list[EvalRequest]:
-        """Phase 2: credit r_g's rules (SPEC §5 step 2); returns the D10 re-test requests
+        """Phase 2: credit r_g's rules (docs/design.md §5 step 2); returns the D10 re-test requests
         (none, r_g's alone for the first generation, or r_g's and the incumbent's)."""
         pend = self._pending
         if pend is None or pend.ev is not None:
@@ -349,7 +349,7 @@ class Zeigler:
         return out
 
     def _strength_values(self) -> dict[int, float]:
-        """The values strengths are normalised from (SPEC D7, ``config.strength_from``)."""
+        """The values strengths are normalised from (design.md D7, ``config.strength_from``)."""
         out: dict[int, float] = {}
         for e in self.master:
             v = e.rating if self.config.strength_from == "rating" else e.utility
@@ -416,7 +416,7 @@ class Zeigler:
     # --- coevolution hooks ------------------------------------------------------------------------
 
     def feedback(self, rule_ids: Sequence[int], credit: Sequence[float]) -> None:
-        """Add collaboration credit to master rules (SPEC §6); weeded rules are skipped."""
+        """Add collaboration credit to master rules (design.md §6); weeded rules are skipped."""
         if len(rule_ids) != len(credit):
             raise ValueError("rule_ids and credit differ in length")
         for rid, c in zip(rule_ids, credit, strict=True):

@@ -1,4 +1,4 @@
-"""The rule history: every accepted best-so-far rule set with its performance (SPEC §5, D10)."""
+"""The rule history: every accepted best-so-far set with its performance (design.md §5, D10)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ class HistoryEntry:
     Attributes:
         generation: the generation it ran in.
         cr: its training CR (mean C_p over the generation's problems).
-        rules: the rules with the strengths they actually ran with (SPEC D10).
+        rules: the rules with the strengths they actually ran with (docs/design.md D10).
         retest_cr: its CR on the fresh re-test problems it was accepted on.
         rule_ids: master ids of ``rules`` (same order).
     """

@@ -1,4 +1,4 @@
-"""The master rule set R_g with per-rule statistics (SPEC §5, dissertation 3.2.3).
+"""The master rule set R_g with per-rule statistics (docs/design.md §5, dissertation 3.2.3).
 
 A rule's identity is the generation that created it plus a serial number that is
 never reused: a regenerated identical rule is a new rule with a new id. The
@@ -49,7 +49,7 @@ class MasterRule:
     fired: int = 0
     origin: str = "random"
     use: float = 0.0
-    #: collaboration credit fed back to the rule (SPEC §6), kept apart from C_i so that
+    #: collaboration credit fed back to the rule (docs/design.md §6), kept apart from C_i so that
     #: the two sums do not depend on the order in which they arrive
     feedback: float = 0.0
     #: ``rule_to_json(rule)``, kept while ``rule`` is unchanged (checkpoints every generation)
@@ -57,7 +57,7 @@ class MasterRule:
 
     @property
     def rating(self) -> float | None:
-        """C_i / |S| (SPEC §5), None for a rule never selected."""
+        """C_i / |S| (docs/design.md §5), None for a rule never selected."""
         return (self.credit + self.feedback) / self.selected if self.selected else None
 
     @property
@@ -152,7 +152,7 @@ class MasterRuleSet:
         return self._next_id
 
     def add_credit(self, rule_id: int, amount: float) -> None:
-        """Add ``amount`` of collaboration credit (SPEC §6) to the rule's ``feedback``, which
+        """Add ``amount`` of collaboration credit (design.md §6) to the rule's ``feedback``, which
         counts in its rating and utility like C_i; unknown ids are ignored."""
         entry = self._rules.get(rule_id)
         if entry is not None:

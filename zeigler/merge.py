@@ -1,4 +1,4 @@
-"""Merging the representatives of several species into one collaboration rule set (SPEC §6).
+"""Merging the representatives of several species into one collaboration rule set (design.md §6).
 
 The dissertation (sections 3.4.5 and 4.2.3) merges the best-so-far rule sets
 of the species *state by state*: the representatives act together on the
@@ -23,7 +23,7 @@ looked at.
   first generation on.
 * **single** — only one side fires: that rule as it is, with its own credit.
 
-Credits live on the 0..1 strength scale that conflict resolution uses (SPEC
+Credits live on the 0..1 strength scale that conflict resolution uses (docs/design.md
 D7): a rule's credit is the strength it ran with in its representative; a
 representative's fitness is on the same 0..1 scale (the coordinator,
 :mod:`zeigler.coevolve`, uses its mean payoff on the combined task, or its
@@ -40,7 +40,7 @@ state the left side's acting rule is the merged rule of ``a`` and ``b`` there,
 and the left side's fitness is the best fitness among the species in it.
 
 Every merged rule records its *provenance* — the species rules it came from —
-so the collaboration's credit can be fed back to them (SPEC §6).
+so the collaboration's credit can be fed back to them (docs/design.md §6).
 """
 
 from __future__ import annotations
@@ -219,7 +219,7 @@ def merge_rules(
     sources_a: Sequence[Source] = (),
     sources_b: Sequence[Source] = (),
 ) -> MergedRule:
-    """Merge two rules that fire at the same state (SPEC §6, dissertation 3.4.5).
+    """Merge two rules that fire at the same state (docs/design.md §6, dissertation 3.4.5).
 
     Args:
         a, b: the rules the two sides fire.
@@ -251,7 +251,7 @@ def merge_rules(
 def firing_index(rules: Sequence[Rule], state: Mapping[str, int]) -> int | None:
     """Index of the rule that fires at ``state``: the matching rule of highest strength.
 
-    Ties go to the earlier rule (SPEC §3's stable order); ``None`` when no rule matches.
+    Ties go to the earlier rule (docs/design.md §3's stable order); ``None`` when no rule matches.
     """
     best: int | None = None
     readings = state if isinstance(state, dict) else dict(state)
@@ -305,7 +305,7 @@ class _Acc:
 def merge_on_states(
     representatives: Sequence[Representative], states: Iterable[Mapping[str, int]]
 ) -> MergedSet:
-    """Merge the representatives over the visited states (SPEC §6; more species fold left).
+    """Merge the representatives over the visited states (design.md §6; more species fold left).
 
     For each state the rule each representative fires is found
     (:func:`firing_index`); the acting rules are folded left with

@@ -1,8 +1,8 @@
-"""Genetic operators on rules (SPEC §5 step 6; dissertation 3.2.4, 3.3, 4.3.3).
+"""Genetic operators on rules (docs/design.md §5 step 6; dissertation 3.2.4, 3.3, 4.3.3).
 
 Pure functions returning new rules; randomness only through the numpy
 ``Generator`` passed in. A child keeps the strength of the parent whose
-condition it carries (the caller may reset it, SPEC D7).
+condition it carries (the caller may reset it, docs/design.md D7).
 """
 
 from __future__ import annotations
@@ -109,7 +109,7 @@ def generate_rules(
     mutation: float,
     and_combination: float = 0.0,
 ) -> list[NewRule]:
-    """New rules from the problem space ``rules`` (SPEC §5 step 6).
+    """New rules from the problem space ``rules`` (docs/design.md §5 step 6).
 
     ``crossover_pairs`` random pairs are crossed; each
     child has its action mutated with probability ``mutation``; each pair is

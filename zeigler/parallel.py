@@ -1,4 +1,4 @@
-"""Serial, multi-process and dask.distributed evaluation behind one Executor (issue 7).
+"""Serial, multi-process and dask.distributed evaluation behind one Executor.
 
 This module knows nothing of rules or robots: it maps a picklable function over
 batches of work and returns the results in batch order. Typical use::
@@ -412,7 +412,7 @@ def make_executor(
     connect_timeout: float = 5.0,
     preload: Sequence[str] = (),
 ) -> WorkerPool:
-    """The executor of a run (issue 7), to be used as a context manager.
+    """The executor of a run, to be used as a context manager.
 
     Args:
         workers: local worker processes; 1 (the default) runs serially in this process. With

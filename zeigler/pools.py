@@ -1,6 +1,6 @@
 """Problem pools: problems with the incumbent's recorded episodes (docs/design.md, "Racing").
 
-A pool keeps, for each of its problems, the incumbent's credit C_p (SPEC D4: 100 ×
+A pool keeps, for each of its problems, the incumbent's credit C_p (docs/design.md D4: 100 ×
 payoff), whether it succeeded, and the states it acted in. With the incumbent's
 :class:`~zeigler.divergence.DecisionTable` over those states, the problems where a
 candidate decides otherwise (:meth:`ProblemPool.diverging`) are known before anything
@@ -150,7 +150,7 @@ class ProblemPool:
         return np.flatnonzero(hit)
 
     def firings(self, n_rules: int, problems: np.ndarray | None = None) -> np.ndarray:
-        """(P, n_rules) how often each rule decided on each problem (f_ip, SPEC §5)."""
+        """(P, n_rules) how often each rule decided on each problem (f_ip, docs/design.md §5)."""
         t = self.table
         out = np.zeros((len(self._records), n_rules), dtype=np.int64)
         hit = t.first >= 0

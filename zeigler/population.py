@@ -1,4 +1,4 @@
-"""The first population: the seed file's rules plus random rules up to MAX_POPULATION (SPEC §5).
+"""The first population: the seed rules plus random rules up to MAX_POPULATION (design.md §5).
 
 Random rules draw their conditions from the sensors the seed rules mention
 (all sensors when the seed mentions none), so a species seeded for avoidance
@@ -77,7 +77,7 @@ def initial_population(
     max_conditions: int = 3,
     max_span: int = 0,
 ) -> list[Rule]:
-    """Seed rules first, then random rules until there are ``max_population`` (SPEC §5)."""
+    """Seed rules first, then random rules until there are ``max_population`` (design.md §5)."""
     sensors, actions = seed_variables(seed, schema)
     out = list(seed)
     while len(out) < max_population:

@@ -272,7 +272,7 @@ class Racer:
         return tuple(ids)
 
     def feedback(self, rule_ids: Sequence[int], credit: Sequence[float]) -> None:
-        """Collaboration credit for master rules (kept in their statistics, SPEC §6)."""
+        """Collaboration credit for master rules (kept in their statistics, docs/design.md §6)."""
         if len(rule_ids) != len(credit):
             raise ValueError("rule_ids and credit differ in length")
         for rid, c in zip(rule_ids, credit, strict=True):
@@ -600,7 +600,7 @@ class Racer:
 
     def _record_credit(self) -> None:
         """The thesis's statistics of the incumbent's rules on the confirmation pool
-        (SPEC §5 step 2: C_ig, f_ig, utilization), so that ratings can be read."""
+        (docs/design.md §5 step 2: C_ig, f_ig, utilization), so that ratings can be read."""
         pool = self.confirm
         if not len(pool) or not self._rules:
             return

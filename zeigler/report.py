@@ -8,7 +8,7 @@ from typing import Any, Literal
 
 __all__ = ["GenerationReport", "Mode"]
 
-#: The thesis loop's selection modes (SPEC §5 step 5), and the racing learner's one.
+#: The thesis loop's selection modes (docs/design.md §5 step 5), and the racing learner's one.
 Mode = Literal["best", "experimental", "race"]
 
 

@@ -1,4 +1,4 @@
-"""The robot's schema: sensor and action domains of a simulator configuration (SPEC §2).
+"""The robot's schema: sensor and action domains of a simulator configuration (docs/design.md §2).
 
 The simulator's ``SimConfig`` (the dissertation's ``#define``s and the calibrated
 choices) is the one source of the numbers; this module states them as a
@@ -12,12 +12,12 @@ from rulelang.schema import Domain, Schema, Variable
 
 __all__ = ["ROBOT_ALIASES", "robot_schema"]
 
-#: SPEC D2: ``change_in_direction`` is the text's synonym of ``change_in_angle``.
+#: docs/design.md D2: ``change_in_direction`` is the text's synonym of ``change_in_angle``.
 ROBOT_ALIASES = {"change_in_direction": "change_in_angle"}
 
 
 def robot_schema(sim: SimConfig | None = None) -> Schema:
-    """Schema of SPEC §2: speed, asonar_1..7, o_s_1..3, last_turn/time/steps; two actions."""
+    """Schema of design.md §2: speed, asonar_1..7, o_s_1..3, last_turn/time/steps; two actions."""
     p = sim or SimConfig()
     sonar = Domain(0, p.range_of_sensor, p.step_of_range, (p.no_obstacle,))
     turn = Domain(-p.max_angle_change, p.max_angle_change, p.max_angle_change)

@@ -1,10 +1,10 @@
-"""The robot tasks (avoid, track, combined) as a :class:`zeigler.task.Task` (SPEC §4, §5).
+"""The robot tasks (avoid, track, combined) as a :class:`zeigler.task.Task` (docs/design.md §4, §5).
 
 Every problem's result depends only on its seed: the simulator draws an episode's
 world, noise and controller stream from its own seed, and a covering rule serves
 only the episode that made it (``rulelang.inference``). So the problems of many
 evaluations — the species', their re-tests, of different tasks — can be stepped
-together in one lock-step batch (:meth:`RobotTask.evaluate_batch`, issue 7), and
+together in one lock-step batch (:meth:`RobotTask.evaluate_batch`), and
 that batch can be cut into as many equal jobs as there are workers, without
 changing any result.
 """
@@ -184,7 +184,7 @@ class RobotTask:
         *,
         record: bool = False,
     ) -> Evaluation:
-        """Run ``rules`` on one episode per seed (SPEC §4); f_ip, tf_p from the engine."""
+        """Run ``rules`` on one episode per seed (docs/design.md §4); f_ip, tf_p from the engine."""
         req = EvalRequest(self, tuple(rules), tuple(r0), tuple(seeds), record)
         return self.evaluate_batch([req])[0]
 

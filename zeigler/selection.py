@@ -1,9 +1,9 @@
-"""Selection of the problem space r_g from the master set (SPEC §5 step 5; dissertation 3.2.5).
+"""Selection of the problem space r_g from the master set (design.md §5 step 5; dissertation 3.2.5).
 
 Two modes alternate each generation. Both return exactly M distinct master ids
 (sorted ascending), M being the best-so-far size. A rule that was never
 selected has no rating (None): best mode never picks it unless there are fewer
-than M rated rules; experimental mode's P_c random rules can (SPEC D6).
+than M rated rules; experimental mode's P_c random rules can (docs/design.md D6).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Species of a coevolution: a named seed rule file and its task (SPEC §6, dissertation 3.4.4).
+"""Species of a coevolution: a named seed rule file and its task (design.md §6, dissertation 3.4.4).
 
 A seed file names its species and task in its header (``species avoid``,
 ``task avoid``); a file without a ``species`` line is named after its file
@@ -138,7 +138,7 @@ def _declaration_error(
 
 
 def require_robot_schema(rules: RuleSet, text: str, source: str, schema: Schema) -> None:
-    """Reject ``sensor``/``action`` declarations the robot cannot honour (SPEC §2).
+    """Reject ``sensor``/``action`` declarations the robot cannot honour (docs/design.md §2).
 
     A file may declare its own sensors and actions (``Schema.for_rule_set``), and
     ``check``/``explain`` accept that; evolution and ``run`` drive the robot, so a

@@ -1,7 +1,7 @@
 """What a species is evaluated on: the Task protocol, its Evaluation, and a small toy task.
 
 A task runs one rule set (plus the original starting set R0 for frozen states,
-SPEC §3) on a list of problems, each fully determined by its own
+docs/design.md §3) on a list of problems, each fully determined by its own
 ``SeedSequence``, and reports payoffs and per-rule firing counts (f_ip, tf_p).
 :class:`PursuitTask` is a tiny 1-D task with a known optimal rule set; it
 exercises the adaptive system quickly in tests without the robot simulator.
@@ -34,7 +34,7 @@ class Evaluation:
     """One rule set on P problems.
 
     Attributes:
-        payoff: (P,) payoff per problem in 0..1 (SPEC §4).
+        payoff: (P,) payoff per problem in 0..1 (docs/design.md §4).
         firings: (P, n_rules) f_ip, n_rules = len(rules) + len(new_rules).
         total: (P,) tf_p, every firing during the problem (R0's included).
         new_rules: covering rules (strength 0) created during the run, in order.
@@ -56,13 +56,13 @@ class Evaluation:
 
     @property
     def credit(self) -> np.ndarray:
-        """C_p = 100 * payoff (SPEC D4)."""
+        """C_p = 100 * payoff (docs/design.md D4)."""
         return 100.0 * np.asarray(self.payoff, dtype=np.float64)
 
 
 @runtime_checkable
 class Task(Protocol):
-    """A problem generator and evaluator for one species (SPEC §5 step 1)."""
+    """A problem generator and evaluator for one species (docs/design.md §5 step 1)."""
 
     name: str
     schema: Schema
@@ -96,7 +96,7 @@ def evaluate_requests(requests: Sequence[EvalRequest]) -> list[Evaluation]:
 
     A task with a ``batch_key`` attribute and an ``evaluate_batch(requests)``
     method runs all requests whose tasks share that key together (e.g. the robot
-    tasks of one generation in one lock-step simulator batch, issue 7); any
+    tasks of one generation in one lock-step simulator batch); any
     other task evaluates its requests one by one. Since every problem's result
     depends only on its seed, this gives the same evaluations as one by one.
     """
@@ -125,7 +125,7 @@ def evaluate_requests(requests: Sequence[EvalRequest]) -> list[Evaluation]:
 
 
 def episode_payoff(success: bool, steps: int, max_step: int) -> float:
-    """1.0 on success, else 0.5 * n / (MAX_STEP - 1) (SPEC §4)."""
+    """1.0 on success, else 0.5 * n / (MAX_STEP - 1) (docs/design.md §4)."""
     return 1.0 if success else 0.5 * steps / (max_step - 1)
 
 

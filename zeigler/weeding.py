@@ -1,4 +1,4 @@
-"""Weeding (SPEC §5 step 4, D6; dissertation 3.2.5): drop never-fired and low-rated rules.
+"""Weeding (docs/design.md §5 step 4, D6; dissertation 3.2.5): drop never-fired and low-rated rules.
 
 Only rules that have been in a problem space (|S| >= 1) and are past their
 incubation are judged: such a rule is removed when it never fired in any
@@ -16,7 +16,7 @@ __all__ = ["weed", "weed_candidates", "weeding_bound"]
 
 
 def weeding_bound(k: float, generation: int) -> float:
-    """The low-performance bound K / generation (K = 100, SPEC D4)."""
+    """The low-performance bound K / generation (K = 100, docs/design.md D4)."""
     if generation < 1:
         raise ValueError("generation must be >= 1")
     return k / generation
@@ -34,7 +34,7 @@ def _is_weed(e: MasterRule, generation: int, bound: float, incubation: int) -> b
 def weed_candidates(
     entries: Iterable[MasterRule], generation: int, k: float, incubation: int
 ) -> tuple[int, ...]:
-    """Ids of the rules weeding removes at ``generation`` (pure; SPEC D6)."""
+    """Ids of the rules weeding removes at ``generation`` (pure; docs/design.md D6)."""
     bound = weeding_bound(k, generation)
     return tuple(e.rule_id for e in entries if _is_weed(e, generation, bound, incubation))
 

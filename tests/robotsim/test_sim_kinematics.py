@@ -1,4 +1,4 @@
-"""Kinematic limits (SPEC §2): speed and heading change per step, speed range, action grid."""
+"""Kinematic limits (design.md §2): speed and heading change per step, speed range, action grid."""
 
 from __future__ import annotations
 

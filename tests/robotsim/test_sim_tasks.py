@@ -1,4 +1,4 @@
-"""Tasks and payoff (SPEC §4), the D9 loopholes, and the calibrated default world (D3)."""
+"""Tasks and payoff (docs/design.md §4), the D9 loopholes, and the calibrated default world (D3)."""
 
 from __future__ import annotations
 
@@ -97,7 +97,7 @@ def test_reactive_controller_is_a_serious_avoider() -> None:
 
 
 def test_default_world_is_calibrated_for_combined() -> None:
-    """SPEC D3: the hand-written controller succeeds on combined 50–80% of the time."""
+    """docs/design.md D3: the hand-written controller succeeds on combined 50–80% of the time."""
     cfg = SimConfig()
     res = run_episodes("combined", ReactiveController(cfg), range(6000, 6600), cfg)
     assert 0.5 <= res.success_rate <= 0.8

@@ -1,4 +1,4 @@
-"""The production system (SPEC §3): frozen states, conflict resolution, sequences, statistics."""
+"""The production system (design.md §3): frozen states, conflicts, sequences, statistics."""
 
 from __future__ import annotations
 

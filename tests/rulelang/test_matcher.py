@@ -1,4 +1,4 @@
-"""Compiled bitset matcher against the plain reference (SPEC §3 match and conflict resolution).
+"""Compiled bitset matcher against the plain reference (design.md §3 match and conflict resolution).
 
 The Hypothesis strategies below build rule sets directly from ``rulelang.ast``
 over small random schemas; ``test_engine.py`` imports them.

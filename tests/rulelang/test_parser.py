@@ -1,4 +1,4 @@
-"""Parser: syntax, AST building, positions, error messages (SPEC §1), the dissertation's samples."""
+"""Parser: syntax, AST, positions, error messages (design.md §1), the dissertation's samples."""
 
 from __future__ import annotations
 
@@ -88,7 +88,7 @@ def test_avoidance_sample_fails_validation_at_change_in_speed(schema: Schema) ->
     d1 = next(e for e in errors if "change_in_speed" in e.message)
     # line 6: "then ((change_in_angle is [10]) (change_in_speed is [-10]))": the -10.
     assert (d1.line, d1.column) == (6, 54)
-    assert "-10" in d1.message and "-5, 0, 5" in d1.message  # SPEC D1: the domain is shown
+    assert "-10" in d1.message and "-5, 0, 5" in d1.message  # design.md D1: the domain is shown
     assert d1.source_line is not None and d1.source_line[d1.column - 1 :].startswith("-10")
     unknown = next(e for e in errors if "unknown sensor" in e.message)
     assert (unknown.line, unknown.column) == (5, 8)
@@ -111,7 +111,7 @@ def test_tracking_sample_capital_if_and_alias(schema: Schema) -> None:
     # ... and spelled out (NO_OF_OBJECT_SENSORS = 3) it repeats o_s_3: the text's own slip.
     [dup] = check(TRACK_SAMPLE.replace("o_s_NO_OF_OBJECT_SENSORS", "o_s_3"), schema=schema)
     assert "o_s_3 appears twice" in dup.message and (dup.line, dup.column) == (5, 6)
-    # Without that line the rule is valid, and the alias resolves (SPEC D2).
+    # Without that line the rule is valid, and the alias resolves (docs/design.md D2).
     lines = TRACK_SAMPLE.splitlines()
     text = "\n".join(lines[:4]) + ")\n" + "\n".join(lines[5:])
     rule = one_rule(text, schema)

@@ -1,4 +1,4 @@
-"""Printer: the canonical form, comments, round trip and idempotence (SPEC §1)."""
+"""Printer: the canonical form, comments, round trip and idempotence (docs/design.md §1)."""
 
 from __future__ import annotations
 

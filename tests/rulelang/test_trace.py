@@ -1,4 +1,4 @@
-"""Traces of single-episode runs (SPEC §3): one record per step, rendered as a rich table."""
+"""Traces of single-episode runs (design.md §3): one record per step, rendered as a rich table."""
 
 from __future__ import annotations
 

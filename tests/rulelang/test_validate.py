@@ -1,4 +1,4 @@
-"""Validation: structure and schema checks, every error with its position (SPEC §1, D1, D2)."""
+"""Validation: structure and schema checks, every error with its position (design.md §1, D1, D2)."""
 
 from __future__ import annotations
 

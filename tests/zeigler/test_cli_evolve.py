@@ -135,7 +135,7 @@ def test_one_species_evolves_alone(tmp_path: Path) -> None:
         AVOID
     }
     cfg = json.loads((out / "config.json").read_text())["config"]["zeigler"]
-    assert (cfg["best_mode"], cfg["strength_from"]) == ("rated", "utility")  # SPEC §5
+    assert (cfg["best_mode"], cfg["strength_from"]) == ("rated", "utility")  # docs/design.md §5
 
 
 def test_plain_progress_lines_when_not_a_terminal(

@@ -73,7 +73,7 @@ def test_several_files_run_as_a_collaboration_on_the_combined_task(
 def test_several_files_merge_as_evolve_does_whatever_their_order(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    """The fitter file on the combined task decides contradictions (SPEC §6), measured
+    """The fitter file on the combined task decides contradictions (docs/design.md §6), measured
     on maps apart from the held-out ones, so the order of the files does not matter
     (it used to: the file given first decided, and avoid + track scored 0%)."""
     a = run_json(capsys, *SEEDS, "--maps", "40")

@@ -1,4 +1,4 @@
-"""The coevolution coordinator (SPEC §6) on the toy pursuit task, and the joint controller."""
+"""The coevolution coordinator (design.md §6) on the toy pursuit task, and the joint controller."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Credit formulas of SPEC §5 with numbers worked by hand."""
+"""Credit formulas of docs/design.md §5 with numbers worked by hand."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The generation loop (SPEC §5) on small tasks: selection size, modes, D10 re-test, covering,
+"""The generation loop (design.md §5) on small tasks: selection size, modes, D10 re-test, covering,
 weeding, the first population, determinism and the saved state."""
 
 from __future__ import annotations

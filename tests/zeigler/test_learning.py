@@ -2,7 +2,7 @@
 
 The slow test runs 50 generations on ``avoid`` at the default density and
 compares the evolved set with its seed, a random rule set of the same size and
-the hand-written reactive controller on 200 held-out maps (SPEC D10: held-out
+the hand-written reactive controller on 200 held-out maps (docs/design.md D10: held-out
 figures only). The full measurement is in docs/results.md.
 """
 
@@ -72,7 +72,8 @@ def test_the_shaped_payoff_takes_standing_still_to_zero() -> None:
     )
     spec = RobotTask("avoid", sim_config=SimConfig(distance_shaping=False))
     shaped = RobotTask("avoid", sim_config=SimConfig(distance_shaping=True))
-    assert np.allclose(spec.evaluate([still], [], seeds).payoff, 0.5)  # SPEC §4: 0.5 for surviving
+    # design.md §4: 0.5 for surviving
+    assert np.allclose(spec.evaluate([still], [], seeds).payoff, 0.5)
     assert np.allclose(shaped.evaluate([still], [], seeds).payoff, 0.0)
 
 

@@ -1,4 +1,4 @@
-"""Merge of representatives (SPEC §6, dissertation 3.4.5): each case with hand-made rules."""
+"""Merge of representatives (design.md §6, dissertation 3.4.5): each case with hand-made rules."""
 
 from __future__ import annotations
 

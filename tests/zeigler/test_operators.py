@@ -1,4 +1,4 @@
-"""Genetic operators (SPEC §5 step 6): crossover, mutation, and-combination, as properties."""
+"""Genetic operators (design.md §5 step 6): crossover, mutation, and-combination, as properties."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Selection (SPEC §5 step 5): the cutoff, both modes by hand, and exact-M properties."""
+"""Selection (docs/design.md §5 step 5): the cutoff, both modes by hand, and exact-M properties."""
 
 from __future__ import annotations
 

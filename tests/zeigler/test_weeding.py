@@ -1,4 +1,4 @@
-"""Weeding (SPEC §5 step 4, D6): the bound, incubation, never-fired rules; a Hypothesis property."""
+"""Weeding (design.md §5 step 4, D6): the bound, incubation, never-fired rules; a property."""
 
 from __future__ import annotations
 

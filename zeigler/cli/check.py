@@ -1,6 +1,6 @@
 """`zeigler check FILE…`: report every error in every rule file as ``file:line:col: message``.
 
-Files are checked against the robot's schema (SPEC §2) unless they declare
+Files are checked against the robot's schema (docs/design.md §2) unless they declare
 their own sensors and actions. A file ending in ``.table`` is read as the
 dissertation's rule table (rulelang.table). At most ``MAX_ERRORS`` errors are
 printed per file, then how many more there are. Exit 0 when every file is

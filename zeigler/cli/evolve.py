@@ -1,4 +1,4 @@
-"""`zeigler evolve`: evolve species from seed rule files, with their collaboration (SPEC §5, §6).
+"""`zeigler evolve`: evolve species from seed rule files, with their collaboration (design.md §6).
 
 The run directory gets, after every generation, ``checkpoint.json`` (atomic) and
 ``history.jsonl``; ``<species>.rule`` (each species' best-so-far set) and

@@ -1,4 +1,4 @@
-"""`zeigler explain`: which rules of a file match given states, and which one fires (SPEC §3).
+"""`zeigler explain`: which rules of a file match given states, and which one fires (design.md §3).
 
 Each state is decided by :meth:`rulelang.engine.Engine.decide` — the engine
 evolution runs — with frozen policy ``none``: a state no rule matches is
@@ -227,7 +227,7 @@ def _line(rule: Rule | None) -> int | None:
 
 
 def _key(rule: Rule, strategy: Strategy) -> tuple[float, ...]:
-    """What conflict resolution compares (SPEC §3): strength, or specificity then strength."""
+    """What conflict resolution compares (design.md §3): strength, or specificity then strength."""
     if strategy is Strategy.SPECIFICITY:
         return (len(rule.conditions), rule.strength)
     return (rule.strength,)

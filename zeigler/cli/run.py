@@ -1,4 +1,4 @@
-"""`zeigler run`: success rate and payoff of rule files (or a baseline) on held-out maps (SPEC §7).
+"""`zeigler run`: success and payoff of rule files (or a baseline) on held-out maps (design.md §7).
 
 Maps are drawn from ``zeigler.coevolve.held_out_seeds(seed, maps)``, a
 ``SeedSequence`` spawn key no training problem ever uses, so a result is never
@@ -6,7 +6,7 @@ a training score. One rule file runs through the inference engine (R0 = the
 file itself, covering as in training); several rule files run together as a
 collaboration (``zeigler.coevolve.JointController``: at each step the merged
 action of the rules they fire), merged as ``zeigler evolve`` merges its species
-(SPEC §6): a contradiction goes to the fitter file, its fitness being its mean payoff
+(docs/design.md §6): a contradiction goes to the fitter file, its fitness being its mean payoff
 alone on :data:`MERGE_FITNESS_MAPS` combined-task maps apart from the held-out ones
 (a tie: the file given first). So the order of the files does not matter.
 A run directory stands for its ``collaboration.rule`` (or its only species file).
