@@ -145,7 +145,8 @@ class CoevolutionConfig:
         merge_problems: combined-task episodes the representatives run together
             to collect the states they are merged on (100: the merged set then acts
             nearly as the representatives do together; held-out collaboration success
-            61.3% against 56.2% with 10, docs/fidelity.md "Coevolution: a tracker that does not speed up into obstacles").
+            61.3% against 56.2% with 10, docs/fidelity.md "Coevolution: a tracker that
+            does not speed up into obstacles").
         feedback_weight: factor on the collaboration credit fed back to species rules.
         remerge: ``"on-change"`` (when a species' best-so-far changed) or ``"every"``
             generation.
