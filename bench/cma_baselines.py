@@ -264,6 +264,8 @@ class Settings:
         maps_per_candidate: training maps a generation (every candidate runs on all).
         hidden: hidden units of the neural policy.
         sigma0: CMA-ES's initial step size (``None``: the learner's ``sigma0``).
+        min_std: CMA-ES's floor on every coordinate's sampling spread (pycma's ``minstd``;
+            ``None``: the learner's ``min_std``; 0: none).
         maps, maps_seed: the held-out maps, ``held_out_seeds(maps_seed, maps)``.
     """
 
@@ -275,6 +277,7 @@ class Settings:
     maps_per_candidate: int = 25
     hidden: int = 12
     sigma0: float | None = None
+    min_std: float | None = None
     maps: int = 1000
     maps_seed: int = 5
 
@@ -284,9 +287,19 @@ class NeuralLearner:
 
     ``sigma0`` 0.5: with the inputs in [-1, 1], a hidden unit's summed input then has a
     spread of about 1 at the start (neither flat nor saturated).
+
+    ``min_std`` 0.1: a floor on every weight's sampling spread. Without it the step size
+    collapses under the noise of a 25-map fitness (0.5 → 0.01-0.04 by 20M robot-steps) and
+    held-out success stalls after about 5M: at 20M, 55.6% on average over seeds 1-5
+    without the floor, 62.0% with it (a gain of -1.6 to +16 points, seed by seed; on
+    ``held_out_seeds(6, 500)``, maps apart from the reported ones). A floor of 0.2 gave
+    64.7% on seeds 1-3 (0.1: 64.5%). Without the floor, popsize 32, 50 maps a candidate,
+    a diagonal covariance (sep-CMA) or 16 hidden units did no better than the defaults
+    (45-65% on seeds 1-2, the spread between seeds larger than between variants).
     """
 
     sigma0 = 0.5
+    min_std = 0.1
 
     def __init__(self, settings: Settings, config: SimConfig) -> None:
         self.hidden = settings.hidden
@@ -309,10 +322,12 @@ class NeuralLearner:
 class ReactiveLearner:
     """CMA-ES on :data:`REACTIVE_SPACE`, from :class:`ReactiveController`'s defaults.
 
-    ``sigma0`` 1: about 10 world units on a distance, one grid step on a speed.
+    ``sigma0`` 1: about 10 world units on a distance, one grid step on a speed. No floor
+    on the spread but pycma's for the integer (speed) coordinates.
     """
 
     sigma0 = 1.0
+    min_std = 0.0
 
     def __init__(self, settings: Settings, config: SimConfig) -> None:
         self.config = config
@@ -404,6 +419,9 @@ def _run(cma: Any, settings: Settings, report: Callable[[dict[str, Any]], None] 
         **learner.options(),
     }
     sigma0 = learner.sigma0 if settings.sigma0 is None else settings.sigma0
+    min_std = learner.min_std if settings.min_std is None else settings.min_std
+    if min_std > 0:
+        opts["minstd"] = min_std
     es = cma.CMAEvolutionStrategy(x0, sigma0, opts)
     m = settings.maps_per_candidate
     pending = sorted({c for c in settings.checkpoints if c < settings.budget} | {settings.budget})
@@ -455,6 +473,7 @@ def _run(cma: Any, settings: Settings, report: Callable[[dict[str, Any]], None] 
         task=TASK,
         sim="SimConfig() defaults",
         sigma0=sigma0,
+        min_std=min_std,
         dimension=len(x0),
         judged="CMA-ES distribution mean (xfavorite)",
         cma_version=cma.__version__,
@@ -499,9 +518,9 @@ def dumps(obj: Any) -> str:
 
 
 def collect(paths: Sequence[Path], keep_maps: Sequence[int]) -> dict[str, Any]:
-    """Several runs' JSON in one object: per learner and seed, every checkpoint, with the
-    per-map outcomes only at the ``keep_maps`` targets; and per learner and target, the
-    seeds' success rates."""
+    """Several runs' JSON in one object: per learner and seed, every checkpoint (the
+    per-map outcomes only at the ``keep_maps`` targets) and the final distribution mean;
+    and per learner, target and seed, the held-out success rate."""
     runs = []
     for p in paths:
         r = json.loads(p.read_text())
@@ -511,23 +530,48 @@ def collect(paths: Sequence[Path], keep_maps: Sequence[int]) -> dict[str, Any]:
             if cp["target"] in keep_maps:
                 c["successes"] = cp["successes"]
             cps.append(c)
-        runs.append({"config": r["config"], "checkpoints": cps})
+        runs.append({"config": r["config"], "checkpoints": cps, "final_mean": r["final_mean"]})
     runs.sort(key=lambda r: (r["config"]["learner"], r["config"]["seed"]))
-    summary: dict[str, dict[str, list[float]]] = {}
+    summary: dict[str, dict[str, dict[str, float]]] = {}
     for r in runs:
         by_target = summary.setdefault(r["config"]["learner"], {})
         for cp in r["checkpoints"]:
-            by_target.setdefault(str(cp["target"]), []).append(cp["success_rate"])
+            by_target.setdefault(str(cp["target"]), {})[str(r["config"]["seed"])] = cp[
+                "success_rate"
+            ]
     return {
         "description": (
             "CMA-ES baselines (bench/cma_baselines.py) on the combined task: held-out "
             "success of the distribution mean at budget checkpoints (robot-steps), on "
-            "zeigler.coevolve.held_out_seeds(held_out_seed, maps); per-map outcomes (0/1, "
+            "zeigler.coevolve.held_out_seeds(maps_seed, maps); per-map outcomes (0/1, "
             f"in the seeds' order) kept at targets {list(keep_maps)}"
         ),
         "success_by_target": summary,
         "runs": runs,
     }
+
+
+def collected_table(collected: Mapping[str, Any]) -> str:
+    """Held-out success (95% interval) by target, one column per run, and each run's wall
+    seconds."""
+    runs = collected["runs"]
+    names = [f"{r['config']['learner']} {r['config']['seed']}" for r in runs]
+    targets = sorted({cp["target"] for r in runs for cp in r["checkpoints"]})
+    lines = [f"{'target':>11} " + " ".join(f"{n:>19}" for n in names)]
+    for t in targets:
+        cells = []
+        for r in runs:
+            cp = next((c for c in r["checkpoints"] if c["target"] == t), None)
+            cells.append(
+                "-"
+                if cp is None
+                else f"{100 * cp['success_rate']:.1f} ({100 * cp['ci_low']:.1f}-"
+                f"{100 * cp['ci_high']:.1f})"
+            )
+        lines.append(f"{t:>11,} " + " ".join(f"{c:>19}" for c in cells))
+    walls = [f"{r['checkpoints'][-1]['wall_seconds']:.0f}" for r in runs]
+    lines.append(f"{'wall s':>11} " + " ".join(f"{w:>19}" for w in walls))
+    return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------- command line
@@ -579,6 +623,11 @@ def parser() -> argparse.ArgumentParser:
             p.add_argument("--hidden", type=positive, default=_DEFAULTS.hidden)
         p.add_argument("--sigma0", type=float, help="initial step size (default: the learner's)")
         p.add_argument(
+            "--min-std",
+            type=float,
+            help="floor on each coordinate's spread (default: the learner's; 0: none)",
+        )
+        p.add_argument(
             "--maps", type=positive, default=_DEFAULTS.maps, help="held-out maps (zeigler run's)"
         )
         p.add_argument(
@@ -604,7 +653,9 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.command == "collect":
-        args.out.write_text(dumps(collect(args.runs, args.keep_maps)) + "\n")
+        collected = collect(args.runs, args.keep_maps)
+        args.out.write_text(dumps(collected) + "\n")
+        print(collected_table(collected))
         return 0
     settings = Settings(
         learner=args.command,
@@ -615,6 +666,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         maps_per_candidate=args.maps_per_candidate,
         hidden=getattr(args, "hidden", _DEFAULTS.hidden),
         sigma0=args.sigma0,
+        min_std=args.min_std,
         maps=args.maps,
         maps_seed=args.maps_seed,
     )
