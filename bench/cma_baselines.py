@@ -41,7 +41,14 @@ or a candidate whose few maps happened to suit it), while the mean averages the 
 candidates over many generations and is what CMA-ES itself proposes as its estimate of the
 optimum under noise. A checkpoint holds the success rate, its 95% Wilson interval, the mean
 payoff and the per-map outcomes (0/1, in the order of the held-out seeds, for paired
-comparisons with other controllers on the same maps).
+comparisons with other controllers on the same maps), with the last generation's mean
+training fitness, CMA-ES's step size, and the wall seconds so far (with and without the
+held-out evaluations).
+
+Cost. A 20M-robot-step run takes about 1 min (neural) and 4-6 min (reactive: 16
+controllers' numpy code a simulator step) on the project's shared two-core machine.
+``bench/results/cma_baselines.json`` holds three seeds of each learner to 20M
+(``collect`` of their ``--json`` files).
 """
 
 from __future__ import annotations
@@ -295,7 +302,8 @@ class NeuralLearner:
     ``held_out_seeds(6, 500)``, maps apart from the reported ones). A floor of 0.2 gave
     64.7% on seeds 1-3 (0.1: 64.5%). Without the floor, popsize 32, 50 maps a candidate,
     a diagonal covariance (sep-CMA) or 16 hidden units did no better than the defaults
-    (45-65% on seeds 1-2, the spread between seeds larger than between variants).
+    (seeds 1 and 2: 62.0% and 52.6% with the defaults, 28-65% with these, the spread
+    between seeds larger than between variants).
     """
 
     sigma0 = 0.5
