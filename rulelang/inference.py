@@ -93,11 +93,13 @@ class BatchInference:
         self._ep_covers: dict[int, list[tuple[Rule, int]]] = {}
         self._ep_entry: dict[int, np.ndarray] = {}
         self._ep_engine: dict[int, Engine] = {}
-        # With the strength strategy a matching shared rule always beats a covering rule
-        # (strength 0, later in order): covers need a look only where nothing matched.
+        # With the strength strategy a matching shared rule of strength >= 0 always beats
+        # a covering rule (strength 0, later in order): covers need a look only where
+        # nothing matched. A negative strength loses to a cover, so it takes the full path.
         self._simple = (
             engine.config.strategy is Strategy.STRENGTH
             and engine.config.frozen_policy is not FrozenPolicy.PARTIAL
+            and all(r.strength >= 0 for r in engine.rules)
         )
         self._entry_episode: list[int] = []
         self.n_episodes = n_episodes

@@ -354,6 +354,27 @@ def test_firings_sum_to_total_firings(case: Any, seed: int) -> None:
     assert all(0 <= s.episode[i] < b for i in s.indices("cover"))
 
 
+def test_a_covering_rule_beats_a_matching_rule_of_negative_strength_in_a_batch() -> None:
+    """A cover (strength 0) made earlier in the episode outranks a shared rule at -1."""
+    schema = Schema(
+        sensors=(Variable("a", Domain(0, 0, 1, ())),),
+        actions=(Variable("b", Domain(0, 1, 1, ())),),
+        aliases={},
+    )
+    shared = [Rule((Condition("a", 0, 0),), (Action((Setting("b", 0),)),), -1.0)]
+    cfg = EngineConfig(strategy=Strategy.STRENGTH, frozen_policy=FrozenPolicy.RECURSION)
+    engine = Engine(shared, schema, config=cfg)
+    run = BatchInference(engine, 1, rng(0))
+    mirror, g = engine.copy(), rng(0)
+    for a in (7, 0, 0):  # 7 is outside every rule: a cover is made; then a = 0 matches both
+        out = run.step(np.array([[a]]))
+        d = mirror.decide({"a": a}, g)
+        if d.new_rule is not None:
+            mirror.add_rules([d.new_rule])
+        assert out[0].tolist() == [d.action["b"]]
+    assert run.stats.firings[0].tolist() == [0, 3]  # the cover fired every time
+
+
 @settings(max_examples=80, deadline=None)
 @given(case=engines(), seed=st.integers(0, 2**32 - 1))
 def test_decide_and_batch_inference_agree_decision_for_decision(case: Any, seed: int) -> None:

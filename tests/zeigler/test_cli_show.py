@@ -37,7 +37,7 @@ def test_summary_and_best_rules(run_dir: Path, capsys: pytest.CaptureFixture[str
     assert main(["show", str(run_dir)]) == 0
     out = capsys.readouterr().out
     assert "2 of 2 generations done" in out
-    assert "seed 1" in out and "population 50" in out
+    assert "seed 1" in out and "model racing" in out and "screening pool 3" in out
     for name in ("avoid", "track", "collaboration"):
         assert name in out and f"{name}.rule" in out
     last = {}
