@@ -59,7 +59,8 @@ def main() -> None:
     train = RobotTask(a.task, sim_config=shaped)
     spec = RobotTask(a.task, sim_config=SimConfig(distance_shaping=False))
     seed = parse_file(a.seed_file, train.schema)
-    cfg = ZeiglerConfig.from_json(json.loads(a.config))
+    # the dissertation's loop (this script drives `Zeigler`), unless --config names another
+    cfg = ZeiglerConfig.from_json({"model": "modified", **json.loads(a.config)})
     held = np.random.SeedSequence(HELD_OUT_ENTROPY).spawn(a.held_out)
 
     def evaluate(rules: Sequence[Rule]) -> tuple[float, float]:

@@ -18,7 +18,7 @@ episode, looked at on its last step, is:
   of its heading and the direction to the robot above 0.3), not speeding up;
 - ``close, other`` and ``other``: the rest.
 
-These are the figures of docs/fidelity.md, "Coevolution — the sixth session".
+These are the figures of docs/fidelity.md, "Coevolution: a tracker that slows beside the object".
 """
 
 from __future__ import annotations

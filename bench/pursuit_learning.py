@@ -24,6 +24,7 @@ from zeigler.task import PursuitTask
 
 #: the unit test's configuration (tests/zeigler/test_evolve.py: SMALL, problems 20)
 CONFIG = ZeiglerConfig(
+    model="modified",
     max_population=120,
     problem_space_size=12,
     p_best=12,

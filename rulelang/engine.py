@@ -28,7 +28,7 @@ Semantics (the places the dissertation leaves open):
   an engine used directly) at the end of the step that made them, so a state
   does not cover twice. Other episodes of a batch never see them: episodes are
   independent, and a batch can be split or joined without changing any result
-  (docs/fidelity.md, "covering per episode").
+  (docs/fidelity.md, "Episodes independent of their batch").
 - **Action sequences**: a rule with k > 1 actions performs them on k successive
   steps of its episode; while a sequence is pending the episode makes no new
   match. The rule's firing is counted once, on the step it is chosen.

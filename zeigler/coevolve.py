@@ -167,7 +167,8 @@ class CoevolutionConfig:
             species' configuration. The merged set is two to three times the size
             of a representative; with the species' M its own selection keeps a
             third of it and its best-so-far stalls after the first merges (held-out
-            measurements in docs/fidelity.md, "Coevolution — the measurements").
+            measurements in docs/fidelity.md, "Coevolution: the measurements behind the
+            collaboration's defaults").
         collaboration_budget: racing learner: the collaboration's race may run this many
             times the species' episodes a generation (``RacingConfig.episodes``): the
             collaboration is what the run is for, and it is already good, so its gains
