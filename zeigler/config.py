@@ -87,7 +87,6 @@ class RacingConfig:
     penalty: float | None = None
     max_rules: int = 256
     tabu_generations: int = 10
-    order: str = "excess"
 
     def __post_init__(self) -> None:
         for name in ("screen_problems", "confirm_problems", "proposals", "episodes"):

@@ -429,8 +429,6 @@ class Racer:
                 continue
             nf = int(failed[where].sum())
             score = nf - penalty * (where.size - nf)
-            if rc.order == "standardised":  # the excess in units of its own spread
-                score /= math.sqrt(nf + penalty * penalty * (where.size - nf)) or 1.0
             if isinstance(p.edit, Rebase):
                 score = math.inf  # offered sets always race
             order = where[np.argsort(rank[where], kind="stable")]
