@@ -1,9 +1,9 @@
-"""The project's error root and positioned source errors (STYLE §3).
+"""The project's error root and positioned source errors.
 
 Every error the toolkit raises on purpose derives from :class:`ZeiglerError`
-(re-exported by all three packages' error modules). Errors about a place in a
-file carry ``file:line:col``, the source line with a caret, and what was
-expected, and show themselves in one consistent form.
+(``zeigler``'s command line reports each as a message and exit status 2). Errors
+about a place in a file carry ``file:line:col``, the source line with a caret,
+and what was expected, and show themselves in one consistent form.
 """
 
 from __future__ import annotations

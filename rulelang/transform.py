@@ -1,4 +1,4 @@
-"""The Lark transformer that builds the AST while the LALR parser runs (tree-less; STYLE §2).
+"""The Lark transformer that builds the AST while the LALR parser runs (tree-less).
 
 Private to :mod:`rulelang.parser`: it also records where each part was written
 (:class:`rulelang.validate.RulePos` …) so that semantic errors carry positions.

@@ -48,6 +48,7 @@ from pathlib import Path
 import pytest
 
 from zeigler.cli import build_parser, main
+from zeigler.cli._kernels import NOTICE
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 #: The documents, and the repository folders copied into the directory each one runs in.
@@ -186,7 +187,8 @@ def run_zeigler(argv: list[str], env: dict[str, str] | None = None) -> tuple[int
             code = main(argv)
         except SystemExit as e:  # argparse: --help, bad options
             code = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
-    return code, buf.getvalue()
+    # numba's one-time compile notice appears only where its cache is cold
+    return code, buf.getvalue().replace(NOTICE + "\n", "")
 
 
 @dataclass(slots=True)

@@ -1,6 +1,6 @@
 """The ``zeigler`` command line: parses arguments, calls the library, maps errors to exit codes.
 
-A thin layer (STYLE §10): every subcommand lives in a module of this package.
+A thin layer: every subcommand lives in a module of this package.
 """
 
 from __future__ import annotations
