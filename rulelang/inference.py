@@ -33,17 +33,40 @@ class InferenceStats:
     Entry ``i`` is ``rules[i]`` with ``origin[i]``: ``"set"`` for the problem-space
     rules the run started with (entries ``0 .. n_set-1``, in the engine's order),
     then, in order of first appearance, ``"r0"`` for R0 rules fired by the frozen
-    subtask and ``"cover"`` for covering rules. ``firings[p, i]`` is f_ip (how many
-    times entry i was chosen in episode p) and ``total[p]`` is tf_p, the sum of the
-    row: every firing is some entry's. ``episode[i]`` is the episode a covering
+    subtask and ``"cover"`` for covering rules. :attr:`firings` ``[p, i]`` is f_ip (how
+    many times entry i was chosen in episode p) and ``total[p]`` is tf_p, the sum of
+    the row: every firing is some entry's. ``episode[i]`` is the episode a covering
     rule was made in (and the only one it can fire in); -1 for other entries.
+
+    A covering rule fires only in its own episode, so its column of ``firings`` is
+    zero but for one cell: the counts are kept as ``shared`` (B, n) for the other
+    entries (entry i in column ``column[i]``) and ``cover_count[i]`` for the
+    covering ones (``column[i] == -1``); a batch of thousands of episodes that cover
+    a few times each stays small. :attr:`firings` makes the full matrix.
     """
 
     rules: tuple[Rule, ...]
     origin: tuple[str, ...]
-    firings: np.ndarray
+    shared: np.ndarray
     total: np.ndarray
     episode: tuple[int, ...] = ()
+    column: tuple[int, ...] = ()
+    cover_count: tuple[int, ...] = ()
+
+    @property
+    def firings(self) -> np.ndarray:
+        """(B, entries) f_ip."""
+        out = np.zeros((self.total.shape[0], len(self.rules)), dtype=np.int64)
+        col = np.array(self.column, dtype=np.int64)
+        own = np.flatnonzero(col >= 0)
+        out[:, own] = self.shared[:, col[own]]
+        for i in np.flatnonzero(col < 0).tolist():
+            out[self.episode[i], i] = self.cover_count[i]
+        return out
+
+    def set_firings(self) -> np.ndarray:
+        """(B, n_set) f_ip of the problem-space rules (a view; the leading entries)."""
+        return self.shared[:, : self.n_set]
 
     @property
     def n_set(self) -> int:
@@ -112,8 +135,14 @@ class BatchInference:
         self._origin: list[str] = []
         self._steps: list[np.ndarray] = []  # per entry: (k, A) action rows
         self._r0_entry: dict[int, int] = {}
+        # f_ip of the non-covering entries (entry -> column), and per covering entry its
+        # count (it fires in its own episode only): see InferenceStats
+        self._column: list[int] = []
+        self._n_columns = 0
+        self._cover_count: list[int] = []
         for r in engine.rules:
             self._new_entry(r, "set")
+        self._column_arr = np.array(self._column, dtype=np.int64)
         self._cur_entry = np.arange(len(engine.rules), dtype=np.int64)
         self._rebuild_tables()
         self._firings = np.zeros((n_episodes, max(len(self._entries), 8)), dtype=np.int64)
@@ -134,6 +163,12 @@ class BatchInference:
         self._entries.append(rule)
         self._origin.append(origin)
         self._entry_episode.append(episode)
+        if origin == "cover":
+            self._column.append(-1)
+        else:
+            self._column.append(self._n_columns)
+            self._n_columns += 1
+        self._cover_count.append(0)
         self._steps.append(np.array(rows, dtype=np.int64).reshape(len(rows), -1))
         return len(self._entries) - 1
 
@@ -362,15 +397,21 @@ class BatchInference:
         (-1: nothing): firings, totals, actions, sequences. Returns (fired, entries)."""
         if len(self._len) != len(self._entries):
             self._rebuild_tables()
-        if len(self._entries) > self._firings.shape[1]:
-            grow = max(len(self._entries), 2 * self._firings.shape[1])
+        if self._n_columns > self._firings.shape[1]:
+            grow = max(self._n_columns, 2 * self._firings.shape[1])
             self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
+        if len(self._column) != self._column_arr.size:
+            self._column_arr = np.array(self._column, dtype=np.int64)
         if covers:
             self._add_covers(covers)
         fired = ent >= 0
         eps = eps_all[fired]
         e = ent[fired]
-        self._firings[eps, e] += 1
+        col = self._column_arr[e]
+        own = col >= 0
+        self._firings[eps[own], col[own]] += 1  # one firing per episode: no repeats
+        for i in e[~own].tolist():
+            self._cover_count[i] += 1
         self._total[eps] += 1
         out[eps] = self._flat[self._offset[e]]
         if self._flat.shape[0] > len(self._entries):  # some entry is a sequence
@@ -437,13 +478,14 @@ class BatchInference:
     @property
     def stats(self) -> InferenceStats:
         """A snapshot of the firing statistics so far."""
-        n = len(self._entries)
         return InferenceStats(
             tuple(self._entries),
             tuple(self._origin),
-            self._firings[:, :n].copy(),
+            self._firings[:, : self._n_columns].copy(),
             self._total.copy(),
             tuple(self._entry_episode),
+            tuple(self._column),
+            tuple(self._cover_count),
         )
 
     @property

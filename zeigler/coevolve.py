@@ -126,7 +126,7 @@ def _alone_fitness(
 ) -> tuple[list[float], int]:
     """:func:`alone_fitness` and the robot-steps it ran."""
     evs = evaluate_requests(
-        [EvalRequest(task, tuple(rs), tuple(rs), tuple(seeds)) for rs in rule_sets]
+        [EvalRequest(task, tuple(rs), tuple(rs), tuple(seeds), covers=False) for rs in rule_sets]
     )
     steps = sum(int(ev.steps.sum()) for ev in evs if ev.steps is not None)
     return [float(np.mean(ev.payoff)) for ev in evs], steps

@@ -233,7 +233,10 @@ class Racer:
     def _request(
         self, rules: Sequence[Rule], seeds: Sequence[np.random.SeedSequence]
     ) -> EvalRequest:
-        return EvalRequest(self.task, tuple(rules), tuple(rules), tuple(seeds), record=True)
+        # the racer keeps no covering rules: they serve the episode that made them
+        return EvalRequest(
+            self.task, tuple(rules), tuple(rules), tuple(seeds), record=True, covers=False
+        )
 
     def _sensors(self) -> tuple[str, ...]:
         given = getattr(self.task, "condition_sensors", None)

@@ -47,6 +47,12 @@ def default_engine_config(task: str, sim: SimConfig | None = None, window: int =
     return EngineConfig(cover=CoverConfig(window=window, exclude=exclude))
 
 
+#: Default most problems in one simulator batch: a racing generation's ~14,000
+#: combined-task episodes in one batch peak near 1 GB; in batches of this size the
+#: default run stays near 0.5 GB at the same speed (docs/scaling.md).
+BATCH_SIZE = 4096
+
+
 @dataclass(frozen=True, slots=True)
 class _Group:
     """Some consecutive problems of one request, as shipped in a job."""
@@ -65,7 +71,8 @@ class _GroupResult:
     success: np.ndarray
     set_firings: np.ndarray  # (b, n)
     covers: tuple[Rule, ...]  # in (episode, creation) order
-    cover_firings: np.ndarray  # (b, k)
+    cover_episode: np.ndarray  # (k,) the episode (of the group) each fires in, only
+    cover_count: np.ndarray  # (k,) its firings there
     total: np.ndarray
     r0_fired: tuple[int, ...]
     steps: np.ndarray
@@ -95,9 +102,10 @@ def _run_job(job: tuple[SimConfig, Schema, tuple[_Group, ...]]) -> tuple[_GroupR
             _GroupResult(
                 np.asarray(res.payoff[lo:hi], dtype=np.float64),
                 np.asarray(res.success[lo:hi], dtype=bool),
-                st.firings[:, :n],
+                st.set_firings()[:, :n],
                 tuple(st.rules[i] for i in covers),
-                st.firings[:, covers],
+                np.array([st.episode[i] for i in covers], dtype=np.int64),
+                np.array([st.cover_count[i] for i in covers], dtype=np.int64),
                 st.total,
                 tuple(r0_fired),
                 c.steps,
@@ -130,7 +138,9 @@ class RobotTask:
         executor: runs the jobs (``zeigler.parallel.map_batches``); None = in process.
         jobs: jobs an evaluation (or a joint batch) is cut into; default: the
             executor's ``n_workers`` (1 in process). Results do not depend on it.
-        batch_size: at most this many problems in one job (memory bound); None = no bound.
+        batch_size: at most this many problems in one job: a bound on memory (a
+            simulator batch holds every episode's world and state at once), not on
+            results, which do not depend on it; None = no bound.
     """
 
     def __init__(
@@ -139,7 +149,7 @@ class RobotTask:
         sim_config: SimConfig | None = None,
         engine_config: EngineConfig | None = None,
         executor: Executor | None = None,
-        batch_size: int | None = None,
+        batch_size: int | None = BATCH_SIZE,
         jobs: int | None = None,
     ) -> None:
         if name not in ("avoid", "track", "combined"):
@@ -239,14 +249,17 @@ class RobotTask:
         for who, res in zip(job_owner, results, strict=True):
             for k, gr in zip(who, res, strict=True):
                 pieces[k].append(gr)
-        return [_merge(pieces[k], len(r.rules), r.record) for k, r in enumerate(requests)]
+        return [_merge(pieces[k], len(r.rules), r.record, r.covers) for k, r in enumerate(requests)]
 
 
-def _merge(parts: Sequence[_GroupResult], n: int, record: bool) -> Evaluation:
+def _merge(
+    parts: Sequence[_GroupResult], n: int, record: bool, with_covers: bool = True
+) -> Evaluation:
     """Join a request's pieces (in problem order): set columns first, then the covering
-    rules in (episode, creation) order, whatever the jobs were."""
+    rules in (episode, creation) order, whatever the jobs were (none without
+    ``with_covers``, ``EvalRequest.covers``)."""
     p = sum(len(b.payoff) for b in parts)
-    k = sum(len(b.covers) for b in parts)
+    k = sum(len(b.covers) for b in parts) if with_covers else 0
     firings = np.zeros((p, n + k), dtype=np.int64)
     row, col = 0, n
     covers: list[Rule] = []
@@ -254,11 +267,13 @@ def _merge(parts: Sequence[_GroupResult], n: int, record: bool) -> Evaluation:
     for b in parts:
         m = len(b.payoff)
         firings[row : row + m, :n] = b.set_firings
-        firings[row : row + m, col : col + len(b.covers)] = b.cover_firings
-        covers.extend(b.covers)
+        if with_covers:
+            kb = len(b.covers)
+            firings[row + b.cover_episode, col + np.arange(kb)] = b.cover_count
+            covers.extend(b.covers)
+            col += kb
         r0_fired.extend(i for i in b.r0_fired if i not in r0_fired)
         row += m
-        col += len(b.covers)
     states: tuple[np.ndarray, ...] | None = None
     if record:
         states = tuple(x for b in parts for x in (b.states or ()))

@@ -82,13 +82,20 @@ class Task(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class EvalRequest:
-    """One evaluation to run: ``task.evaluate(rules, r0, seeds, record=record)``."""
+    """One evaluation to run: ``task.evaluate(rules, r0, seeds, record=record)``.
+
+    ``covers=False`` tells a task that may leave them out (``RobotTask``) that the
+    caller keeps no covering rules: the evaluation's ``new_rules`` is then empty and
+    its firings cover the request's rules only, which keeps a request of thousands
+    of problems small.
+    """
 
     task: Task
     rules: tuple[Rule, ...]
     r0: tuple[Rule, ...]
     seeds: tuple[np.random.SeedSequence, ...]
     record: bool = False
+    covers: bool = True
 
 
 def evaluate_requests(requests: Sequence[EvalRequest]) -> list[Evaluation]:

@@ -25,6 +25,7 @@ from zeigler.evolve import Zeigler
 from zeigler.parallel import make_executor
 from zeigler.population import random_rule, seed_variables
 from zeigler.robot_task import RobotTask
+from zeigler.task import EvalRequest
 
 ROOT = Path(__file__).resolve().parents[2]
 AHEAD = Rule((Condition("asonar_4", 150, 220),), (Action((Setting("change_in_speed", 5),)),), 0.5)
@@ -53,6 +54,26 @@ def test_robot_task_results_do_not_depend_on_the_executor() -> None:
     assert np.array_equal(serial.payoff, par.payoff)
     assert np.array_equal(serial.firings, par.firings)
     assert serial.new_rules == par.new_rules and serial.reintroduced == par.reintroduced
+
+
+def test_an_evaluation_without_covers_and_in_any_batch_size_agrees() -> None:
+    """``EvalRequest(covers=False)`` leaves out the covering rules and nothing else; the
+    job size bounds memory, not results; covers' firings sit in their own episodes."""
+    seeds = tuple(np.random.SeedSequence(4).spawn(9))
+    rules = (AHEAD,)  # nothing matches near a wall: covering
+    full = RobotTask("avoid", batch_size=None).evaluate_batch(
+        [EvalRequest(RobotTask("avoid", batch_size=None), rules, (), seeds)]
+    )[0]
+    task = RobotTask("avoid", batch_size=2)
+    lean = task.evaluate_batch([EvalRequest(task, rules, (), seeds, covers=False)])[0]
+    assert full.new_rules and lean.new_rules == ()
+    assert lean.firings.shape == (9, 1)
+    assert np.array_equal(full.firings[:, :1], lean.firings)
+    for name in ("payoff", "total", "success", "steps"):
+        assert np.array_equal(getattr(full, name), getattr(lean, name))
+    covers = full.firings[:, 1:]
+    assert ((covers > 0).sum(axis=0) == 1).all()  # each cover fires in one episode only
+    assert np.array_equal(full.firings.sum(axis=1), full.total)
 
 
 def test_the_seed_file_parses() -> None:
