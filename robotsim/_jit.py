@@ -32,15 +32,20 @@ from typing import Any, TypeVar
 import numpy as np
 
 __all__ = [
+    "ATAN2_MARGIN",
     "AVAILABLE",
     "fused_enabled",
     "kernels_enabled",
     "loss_kernel",
     "numpy_mod",
     "object_obs_kernel",
+    "object_obs_row",
     "object_paths_kernel",
+    "object_which_sure",
     "observe_kernel",
+    "observe_row",
     "step_kernel",
+    "step_row",
     "trig_matches_numpy",
     "walk_rays_kernel",
 ]
@@ -79,24 +84,40 @@ def _njit(fn: F) -> F:
     return out
 
 
+def _njit_inline(fn: F) -> F:
+    """:func:`_njit` with the function inlined into its numba callers (``inline="always"``).
+
+    A call from one compiled function to another is not inlined by LLVM (each is its
+    own library), and passing a dozen array arguments costs more than the small
+    per-ray and per-row helpers do; inlined, they cost nothing.
+    """
+    if _numba is None:
+        return fn
+    try:
+        out: F = _numba.njit(cache=True, inline="always")(fn)
+    except RuntimeError:
+        out = _numba.njit(inline="always")(fn)
+    return out
+
+
 def kernels_enabled() -> bool:
     """True when numba imported and the environment variable ``ROBOTSIM_JIT`` is not ``0``."""
     return AVAILABLE and os.environ.get("ROBOTSIM_JIT", "") != "0"
 
 
-@_njit
+@_njit_inline
 def _min(a: float, b: float) -> float:
     """``np.minimum`` on two floats: NaN propagates, ``b`` on ties (so ``min(0., -0.) = -0.``)."""
     return a if (a < b or a != a) else b
 
 
-@_njit
+@_njit_inline
 def _max(a: float, b: float) -> float:
     """``np.maximum`` on two floats: NaN propagates, ``b`` on ties."""
     return a if (a > b or a != a) else b
 
 
-@_njit
+@_njit_inline
 def numpy_mod(a: float, b: float) -> float:
     """``np.mod(a, b)`` (numpy's ``npy_divmod`` remainder): ``fmod`` moved to ``b``'s sign."""
     mod = np.fmod(a, b)
@@ -110,7 +131,7 @@ def numpy_mod(a: float, b: float) -> float:
     return mod
 
 
-@_njit
+@_njit_inline
 def _floor_divide(a: float, b: float) -> float:
     """``np.floor_divide(a, b)`` (numpy's ``npy_divmod`` quotient), for ``b != 0``."""
     mod = np.fmod(a, b)
@@ -125,7 +146,7 @@ def _floor_divide(a: float, b: float) -> float:
     return np.copysign(0.0, a / b)
 
 
-@_njit
+@_njit_inline
 def _walk_one(
     flat: np.ndarray,
     plane: int,
@@ -214,7 +235,7 @@ def walk_rays_kernel(
         )
 
 
-@_njit
+@_njit_inline
 def _probe_free(
     free: np.ndarray,
     base: float,
@@ -240,7 +261,7 @@ def _probe_free(
     return True
 
 
-@_njit
+@_njit_inline
 def _free(
     free: np.ndarray,
     base: float,
@@ -412,7 +433,7 @@ def fused_enabled() -> bool:
     return kernels_enabled() and trig_matches_numpy()
 
 
-@_njit
+@_njit_inline
 def _quantise(d: float, seen: bool, step: float, limit: float, no_obstacle: int) -> int:
     """``robotsim.sensors.quantise`` on one reading."""
     if not seen:
@@ -422,7 +443,7 @@ def _quantise(d: float, seen: bool, step: float, limit: float, no_obstacle: int)
     return int(q)
 
 
-@_njit
+@_njit_inline
 def _object_offset(rx: float, ry: float, ox: float, oy: float, r: int, out: np.ndarray) -> None:
     """``robotsim.sensors.object_view``'s ``dy``, ``dx`` and distance into ``out[:, r]``."""
     dx = ox - rx
@@ -432,7 +453,7 @@ def _object_offset(rx: float, ry: float, ox: float, oy: float, r: int, out: np.n
     out[2, r] = np.sqrt(dx * dx + dy * dy)
 
 
-@_njit
+@_njit_inline
 def _object_which(
     atan: float, heading: float, dist: float, n: int, w: float, half: float, rng: float
 ) -> int:
@@ -445,6 +466,116 @@ def _object_which(
     if pos >= 0 and pos < n and dist <= rng:
         return pos
     return -1
+
+
+#: how far libm's arctan2 may be from numpy's (radians): the largest difference seen
+#: is one unit in the last place (4.4e-16, tests/robotsim/test_sim_fused.py); a margin
+#: of thousands of them
+ATAN2_MARGIN = 1e-12
+
+
+@_njit_inline
+def _object_pos(a: float, heading: float, w: float, half: float) -> tuple[float, float]:
+    """``_object_which``'s wrapped bearing (before ``- 180``) and sensor position for
+    ``arctan2 = a``."""
+    m = numpy_mod(a / _DEG - heading + 180.0, 360.0)
+    return m, np.floor((half - (m - 180.0)) / w)
+
+
+@_njit_inline
+def object_which_sure(
+    dy: float,
+    dx: float,
+    heading: float,
+    dist: float,
+    n: int,
+    w: float,
+    half: float,
+    rng: float,
+    margin: float,
+) -> int:
+    """:func:`_object_which` of ``np.arctan2(dy, dx)`` computed with libm's ``arctan2``, or
+    -2 when the answer is not certain: when numpy's value, within ``margin`` of libm's,
+    could fall in another sensor (or across the wrap at ±180°).
+
+    The sensor index is a non-increasing function of the arctangent between two wraps
+    (every step is a correctly rounded, hence monotone, operation), so when both ends
+    of ``[a - margin, a + margin]`` give the same index, every value between does.
+    """
+    if not dist <= rng:
+        return -1
+    a = np.arctan2(dy, dx)
+    if not np.isfinite(a):
+        return -2
+    m_lo, p_lo = _object_pos(a - margin, heading, w, half)
+    m_hi, p_hi = _object_pos(a + margin, heading, w, half)
+    if not (m_lo <= m_hi and p_lo == p_hi):
+        return -2
+    pos = int(p_lo)
+    if pos >= 0 and pos < n:
+        return pos
+    return -1
+
+
+@_njit_inline
+def observe_row(
+    flat: np.ndarray,
+    plane: int,
+    stride: int,
+    c: float,
+    i: int,
+    r: int,
+    t: int,
+    x: np.ndarray,
+    y: np.ndarray,
+    heading: np.ndarray,
+    speed: np.ndarray,
+    last_turn: np.ndarray,
+    moved: np.ndarray,
+    ray_offsets: np.ndarray,
+    rays_per_cell: int,
+    normals: np.ndarray,
+    uniforms: np.ndarray,
+    ni: int,
+    nt: int,
+    object_path: np.ndarray,
+    sonar: np.ndarray,
+    step: float,
+    no_obstacle: int,
+    n_object: int,
+    obs: np.ndarray,
+    offset: np.ndarray,
+) -> None:
+    """:func:`observe_kernel` for episode ``i`` (``offset`` column ``r``), its noise read
+    from ``normals[ni, nt]`` and ``uniforms[ni, nt]``."""
+    ns = ray_offsets.shape[0] // rays_per_cell
+    rng = sonar[0]
+    sd = sonar[1]
+    miss = sonar[2]
+    ghost_p = sonar[3]
+    xi = x[i]
+    yi = y[i]
+    hi = heading[i]
+    k = 0
+    for s in range(ns):
+        d = 0.0
+        for j in range(rays_per_cell):
+            a = (hi + ray_offsets[k]) * _DEG
+            v = _walk_one(flat, plane, stride, c, i, xi, yi, np.cos(a), np.sin(a), rng)
+            d = v if j == 0 else _min(d, v)
+            k += 1
+        seen = np.isfinite(d)
+        real = seen and uniforms[ni, nt, s] >= miss
+        ghost = uniforms[ni, nt, ns + s] < ghost_p and not seen
+        noisy = d + sd * normals[ni, nt, s] if real else 0.0
+        if ghost:
+            noisy = uniforms[ni, nt, 2 * ns + s] * rng
+        obs[i, 1 + s] = _quantise(noisy, real or ghost, step, rng, no_obstacle)
+    _object_offset(xi, yi, object_path[i, t, 0], object_path[i, t, 1], r, offset)
+    obs[i, 0] = speed[i]
+    obs[i, 1 + ns + n_object] = last_turn[i]
+    obs[i, 2 + ns + n_object] = t
+    obs[i, 3 + ns + n_object] = moved[i]
 
 
 @_njit
@@ -482,36 +613,64 @@ def observe_kernel(
     (:func:`_walk_one`) along ``cos((h + offset) * DEG)``; a cell reads the least of its
     rays, then noise and :func:`_quantise` as in the numpy code (SPEC §2).
     """
-    ns = ray_offsets.shape[0] // rays_per_cell
-    rng = sonar[0]
-    sd = sonar[1]
-    miss = sonar[2]
-    ghost_p = sonar[3]
     for r in range(idx.shape[0]):
         i = idx[r]
-        xi = x[i]
-        yi = y[i]
-        hi = heading[i]
-        k = 0
-        for s in range(ns):
-            d = 0.0
-            for j in range(rays_per_cell):
-                a = (hi + ray_offsets[k]) * _DEG
-                v = _walk_one(flat, plane, stride, c, i, xi, yi, np.cos(a), np.sin(a), rng)
-                d = v if j == 0 else _min(d, v)
-                k += 1
-            seen = np.isfinite(d)
-            real = seen and uniforms[i, t, s] >= miss
-            ghost = uniforms[i, t, ns + s] < ghost_p and not seen
-            noisy = d + sd * normals[i, t, s] if real else 0.0
-            if ghost:
-                noisy = uniforms[i, t, 2 * ns + s] * rng
-            obs[i, 1 + s] = _quantise(noisy, real or ghost, step, rng, no_obstacle)
-        _object_offset(xi, yi, object_path[i, t, 0], object_path[i, t, 1], r, offset)
-        obs[i, 0] = speed[i]
-        obs[i, 1 + ns + n_object] = last_turn[i]
-        obs[i, 2 + ns + n_object] = t
-        obs[i, 3 + ns + n_object] = moved[i]
+        observe_row(
+            flat,
+            plane,
+            stride,
+            c,
+            i,
+            r,
+            t,
+            x,
+            y,
+            heading,
+            speed,
+            last_turn,
+            moved,
+            ray_offsets,
+            rays_per_cell,
+            normals,
+            uniforms,
+            i,
+            t,
+            object_path,
+            sonar,
+            step,
+            no_obstacle,
+            n_object,
+            obs,
+            offset,
+        )
+
+
+@_njit_inline
+def object_obs_row(
+    i: int,
+    which: int,
+    dist: float,
+    normals: np.ndarray,
+    uniforms: np.ndarray,
+    ni: int,
+    nt: int,
+    objsens: np.ndarray,
+    ns: int,
+    step: float,
+    no_obstacle: int,
+    obs: np.ndarray,
+) -> None:
+    """The object-sensor columns of ``obs[i]`` when sensor ``which`` (-1: none) sees the
+    object at ``dist``: misses, noise (``normals[ni, nt]``, ``uniforms[ni, nt]``),
+    :func:`_quantise`."""
+    no = int(objsens[0])
+    rng = objsens[3]
+    sd = objsens[4]
+    miss = objsens[5]
+    for q in range(no):
+        real = which == q and uniforms[ni, nt, 3 * ns + q] >= miss
+        noisy = dist + sd * normals[ni, nt, ns + q] if real else 0.0
+        obs[i, 1 + ns + q] = _quantise(noisy, real, step, rng, no_obstacle)
 
 
 @_njit
@@ -538,23 +697,88 @@ def object_obs_kernel(
     w = objsens[1]
     half = objsens[2]
     rng = objsens[3]
-    sd = objsens[4]
-    miss = objsens[5]
     for r in range(idx.shape[0]):
         i = idx[r]
         dist = offset[2, r]
         which = _object_which(atan[r], heading[i], dist, no, w, half, rng)
-        for q in range(no):
-            real = which == q and uniforms[i, t, 3 * ns + q] >= miss
-            noisy = dist + sd * normals[i, t, ns + q] if real else 0.0
-            obs[i, 1 + ns + q] = _quantise(noisy, real, step, rng, no_obstacle)
+        object_obs_row(i, which, dist, normals, uniforms, i, t, objsens, ns, step, no_obstacle, obs)
 
 
-@_njit
+@_njit_inline
 def _snap(a: float, lim: float) -> int:
     """``robotsim.robot.clip_actions`` on one value with limit ``lim``."""
     q = _min(_max(a, -lim), lim) / lim
     return int(np.sign(q) * np.floor(np.abs(q) + 0.5) * lim)
+
+
+@_njit_inline
+def step_row(
+    flat: np.ndarray,
+    plane: int,
+    stride: int,
+    c: float,
+    i: int,
+    r: int,
+    t: int,
+    act_speed: float,
+    act_angle: float,
+    limits: np.ndarray,
+    max_speed: int,
+    kin: tuple,
+    robot_start: np.ndarray,
+    fail_on_collision: np.ndarray,
+    ends: tuple,
+    object_path: np.ndarray,
+    collision_code: int,
+    clipped: np.ndarray,
+    offset: np.ndarray,
+) -> None:
+    """:func:`step_kernel` for episode ``i`` with the action ``(act_speed, act_angle)``
+    (``clipped`` and ``offset`` column/row ``r``); ``kin`` is ``(x, y, heading, speed,
+    last_turn, moved, distance, max_disp, bumps)``, ``ends`` ``(active, failure,
+    survived, end_step, collision_point)`` (a call of more than 30 arguments could not be
+    inlined)."""
+    x, y, heading, speed, last_turn, moved, distance, max_disp, bumps = kin
+    active, failure, survived, end_step, collision_point = ends
+    a0 = _snap(act_speed, limits[0])
+    a1 = _snap(act_angle, limits[1])
+    clipped[r, 0] = a0
+    clipped[r, 1] = a1
+    sp = min(max(speed[i] + a0, 0), max_speed)
+    hd = numpy_mod(heading[i] + np.float64(a1), 360.0)
+    heading[i] = hd
+    last_turn[i] = a1
+    if sp > 0:
+        rad = hd * _DEG
+        dx = np.cos(rad)
+        dy = np.sin(rad)
+        fsp = np.float64(sp)
+        xi = x[i]
+        yi = y[i]
+        hit_t = _walk_one(flat, plane, stride, c, i, xi, yi, dx, dy, fsp)
+        if hit_t <= fsp:
+            collision_point[i, 0] = xi + hit_t * dx
+            collision_point[i, 1] = yi + hit_t * dy
+            if fail_on_collision[i]:
+                active[i] = False
+                failure[i] = collision_code
+                survived[i] = t
+                end_step[i] = t
+            else:
+                bumps[i] += 1
+            sp = 0
+        else:
+            xi = xi + fsp * dx
+            yi = yi + fsp * dy
+            x[i] = xi
+            y[i] = yi
+            moved[i] += 1
+            distance[i] += fsp
+            ddx = xi - robot_start[i, 0]
+            ddy = yi - robot_start[i, 1]
+            max_disp[i] = _max(max_disp[i], np.sqrt(ddx * ddx + ddy * ddy))
+    speed[i] = sp
+    _object_offset(x[i], y[i], object_path[i, t + 1, 0], object_path[i, t + 1, 1], r, offset)
 
 
 @_njit
@@ -598,47 +822,31 @@ def step_kernel(
     stop (collision or bump) or move, and the distance bookkeeping; the object's offset
     at ``t + 1`` goes to ``offset`` as in :func:`observe_kernel`.
     """
+    kin = (x, y, heading, speed, last_turn, moved, distance, max_disp, bumps)
+    ends = (active, failure, survived, end_step, collision_point)
     for r in range(idx.shape[0]):
         i = idx[r]
-        a0 = _snap(actions[i, 0], limits[0])
-        a1 = _snap(actions[i, 1], limits[1])
-        clipped[r, 0] = a0
-        clipped[r, 1] = a1
-        sp = min(max(speed[i] + a0, 0), max_speed)
-        hd = numpy_mod(heading[i] + np.float64(a1), 360.0)
-        heading[i] = hd
-        last_turn[i] = a1
-        if sp > 0:
-            rad = hd * _DEG
-            dx = np.cos(rad)
-            dy = np.sin(rad)
-            fsp = np.float64(sp)
-            xi = x[i]
-            yi = y[i]
-            hit_t = _walk_one(flat, plane, stride, c, i, xi, yi, dx, dy, fsp)
-            if hit_t <= fsp:
-                collision_point[i, 0] = xi + hit_t * dx
-                collision_point[i, 1] = yi + hit_t * dy
-                if fail_on_collision[i]:
-                    active[i] = False
-                    failure[i] = collision_code
-                    survived[i] = t
-                    end_step[i] = t
-                else:
-                    bumps[i] += 1
-                sp = 0
-            else:
-                xi = xi + fsp * dx
-                yi = yi + fsp * dy
-                x[i] = xi
-                y[i] = yi
-                moved[i] += 1
-                distance[i] += fsp
-                ddx = xi - robot_start[i, 0]
-                ddy = yi - robot_start[i, 1]
-                max_disp[i] = _max(max_disp[i], np.sqrt(ddx * ddx + ddy * ddy))
-        speed[i] = sp
-        _object_offset(x[i], y[i], object_path[i, t + 1, 0], object_path[i, t + 1, 1], r, offset)
+        step_row(
+            flat,
+            plane,
+            stride,
+            c,
+            i,
+            r,
+            t,
+            actions[i, 0],
+            actions[i, 1],
+            limits,
+            max_speed,
+            kin,
+            robot_start,
+            fail_on_collision,
+            ends,
+            object_path,
+            collision_code,
+            clipped,
+            offset,
+        )
 
 
 @_njit

@@ -36,7 +36,7 @@ from robotsim.sensors import (
 )
 from robotsim.streams import EpisodeStreams
 from robotsim.tasks import Failure, Task, get_task, payoff, progress
-from robotsim.world import Scenarios, SeedLike, scenarios_for
+from robotsim.world import Scenarios, SeedLike, Worlds, scenarios_for
 
 __all__ = ["BatchSim", "EpisodeResults", "Trajectories", "run_episodes"]
 
@@ -101,12 +101,18 @@ class EpisodeResults:
 
 
 class BatchSim:
-    """The state of B episodes stepped together."""
+    """The state of B episodes stepped together.
+
+    Built from :class:`~robotsim.world.Scenarios` it steps itself (:meth:`observe`,
+    :meth:`step`); built from :class:`~robotsim.world.Worlds` (no noise arrays) it
+    holds the state and the results of a loop that draws the noise itself (the
+    compiled episode loop of ``zeigler.episodes``), and :meth:`observe` refuses.
+    """
 
     def __init__(
         self,
         task: str | Task | Sequence[str | Task],
-        scenarios: Scenarios,
+        scenarios: Scenarios | Worlds,
         config: SimConfig,
         *,
         record: bool = False,
@@ -166,7 +172,7 @@ class BatchSim:
         )
         self._limits = np.array([config.change_in_speed, config.max_angle_change], dtype=float)
         # The kernels read the scenario arrays as float64 (as the numpy code computes).
-        self._fusable = all(
+        self._fusable = isinstance(scenarios, Scenarios) and all(
             a.dtype == np.float64
             for a in (
                 scenarios.robot_start,
@@ -200,6 +206,9 @@ class BatchSim:
         idx = np.flatnonzero(self.active) if rows is None else np.asarray(rows, dtype=np.int64)
         if idx.size == 0:
             return self.obs
+        sc = self.sc
+        if not isinstance(sc, Scenarios):
+            raise TypeError("a BatchSim built from Worlds has no noise arrays to observe with")
         c = self.config
         t = min(self.t, c.max_step)
         jit = fused_kernels() if self._fusable else None
@@ -221,15 +230,13 @@ class BatchSim:
             float(c.range_of_sensor),
         )
         cell = dist.reshape(idx.size, ns, c.rays_per_cell).min(axis=2)
-        nrm = self.sc.normals[idx, t]
-        uni = self.sc.uniforms[idx, t]
+        nrm = sc.normals[idx, t]
+        uni = sc.uniforms[idx, t]
         noisy, seen = apply_sonar_noise(
             cell, nrm[:, :ns], uni[:, :ns], uni[:, ns : 2 * ns], uni[:, 2 * ns : 3 * ns], c
         )
         sonar = quantise(noisy, seen, c, c.range_of_sensor)
-        which, odist = object_view(
-            x, y, h, self.sc.object_path[idx, t, 0], self.sc.object_path[idx, t, 1], c
-        )
+        which, odist = object_view(x, y, h, sc.object_path[idx, t, 0], sc.object_path[idx, t, 1], c)
         oseen = which[:, None] == np.arange(no)[None, :]
         od = np.broadcast_to(odist[:, None], (idx.size, no))
         onoisy, oseen = apply_object_noise(od, oseen, nrm[:, ns:], uni[:, 3 * ns :], c)
@@ -286,6 +293,7 @@ class BatchSim:
         c = self.config
         g = self.grid
         sc = self.sc
+        assert isinstance(sc, Scenarios)  # observe() checked it
         step = float(c.step_of_range)
         offset = np.empty((3, idx.size))
         jit.observe_kernel(

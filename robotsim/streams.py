@@ -13,10 +13,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["CONTROL_CHILD", "EpisodeStreams"]
+__all__ = ["CONTROL_CHILD", "STATE_WORDS", "EpisodeStreams", "pack_state", "unpack_state"]
 
 #: spawn-key index of the controller's stream among an episode seed's children
 CONTROL_CHILD = 4
+
+#: uint64 words of a PCG64 stream's state: the 128-bit state (hi, lo) and increment (hi,
+#: lo), and the buffered 32-bit half (``has_uint32``, ``uinteger``)
+STATE_WORDS = 6
+
+_M64 = (1 << 64) - 1
 
 
 class EpisodeStreams:
@@ -83,3 +89,26 @@ def control_seed(ss: np.random.SeedSequence) -> np.random.SeedSequence:
     return np.random.SeedSequence(
         ss.entropy, spawn_key=(*ss.spawn_key, CONTROL_CHILD), pool_size=ss.pool_size
     )
+
+
+def pack_state(bit_generator: np.random.BitGenerator) -> np.ndarray:
+    """A PCG64's state as :data:`STATE_WORDS` uint64 words (what ``robotsim._pcg`` steps)."""
+    s = bit_generator.state
+    if s.get("bit_generator") != "PCG64":
+        raise TypeError(f"a PCG64 state is needed, not {s.get('bit_generator')!r}")
+    st, inc = int(s["state"]["state"]), int(s["state"]["inc"])
+    return np.array(
+        (st >> 64, st & _M64, inc >> 64, inc & _M64, int(s["has_uint32"]), int(s["uinteger"])),
+        dtype=np.uint64,
+    )
+
+
+def unpack_state(words: np.ndarray) -> dict[str, object]:
+    """The ``PCG64.state`` dict of :data:`STATE_WORDS` words (the inverse of :func:`pack_state`)."""
+    w = [int(v) for v in words]
+    return {
+        "bit_generator": "PCG64",
+        "state": {"state": (w[0] << 64) | w[1], "inc": (w[2] << 64) | w[3]},
+        "has_uint32": w[4],
+        "uinteger": w[5],
+    }

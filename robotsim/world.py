@@ -8,7 +8,10 @@ Worlds depend only on their seed and the configuration, so :func:`scenarios_for`
 the recently drawn ones (:class:`WorldCache`): a learner that runs many rule sets on the
 same problems draws each world once. The cache keeps an episode's map, start and object
 path, and its noise stream's state, from which the noise is drawn again (the same
-numbers, a tenth of the memory).
+numbers, a tenth of the memory). :func:`worlds_for` gives the same episodes without
+the noise arrays, as the states of their random streams (the noise stream where its
+normals start and where its uniforms start, and the controller's stream): a compiled
+episode loop draws the noise of the steps an episode lives, and only those.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from robotsim.config import SimConfig
+from robotsim.streams import STATE_WORDS, control_seed, pack_state
 from robotsim.target import object_paths
 
 __all__ = [
@@ -30,11 +34,13 @@ __all__ = [
     "Scenarios",
     "SeedLike",
     "WorldCache",
+    "Worlds",
     "controller_rng",
     "generate_scenarios",
     "scenarios_for",
     "seed_sequences",
     "take",
+    "worlds_for",
 ]
 
 SeedLike = int | np.random.SeedSequence
@@ -84,6 +90,36 @@ class Scenarios:
         )
 
 
+#: the streams of :attr:`Worlds.streams`: the noise stream where its normals start, where
+#: its uniforms start (after every normal of the episode), and the controller's stream
+NOISE_NORMALS, NOISE_UNIFORMS, CONTROL = 0, 1, 2
+
+
+@dataclass(frozen=True, slots=True)
+class Worlds:
+    """B episodes as :class:`Scenarios` holds them, but for the noise arrays: the states
+    of their random streams instead.
+
+    Attributes:
+        occupancy, robot_start, robot_heading, object_path: as in :class:`Scenarios`.
+        streams: ``(B, 3, STATE_WORDS)`` uint64 PCG64 states
+            (:func:`robotsim.streams.pack_state`): the noise stream where its normals
+            start (``normals[b, t, k]`` is its draw number ``t * n + k``), where its
+            uniforms start (likewise), and the controller's stream (``EpisodeStreams``).
+    """
+
+    occupancy: np.ndarray
+    robot_start: np.ndarray
+    robot_heading: np.ndarray
+    object_path: np.ndarray
+    streams: np.ndarray
+
+    @property
+    def n_episodes(self) -> int:
+        """Number of episodes B."""
+        return int(self.occupancy.shape[0])
+
+
 def take(sc: Scenarios, rows: np.ndarray) -> Scenarios:
     """The scenarios of episodes ``rows`` (indices into ``sc``, repeats allowed)."""
     return Scenarios(
@@ -105,7 +141,8 @@ def _seed_key(s: SeedLike) -> tuple[object, ...]:
 
 @dataclass(frozen=True, slots=True)
 class _World:
-    """One cached episode: its static arrays and its noise stream before the draws."""
+    """One cached episode: its static arrays, its noise stream before the draws, and the
+    states of :attr:`Worlds.streams`."""
 
     occupancy: np.ndarray
     robot_start: np.ndarray
@@ -113,6 +150,7 @@ class _World:
     object_path: np.ndarray
     object_heading: np.ndarray
     noise_state: dict[str, Any]
+    streams: np.ndarray
 
 
 class WorldCache:
@@ -168,6 +206,39 @@ def scenarios_for(
 ) -> Scenarios:
     """:func:`generate_scenarios`, each distinct seed drawn once and recently drawn seeds
     taken from ``cache`` (default :data:`WORLD_CACHE`): the same arrays, bit for bit."""
+    return _assemble(_cached_worlds(seeds, config, cache), config)
+
+
+def worlds_for(
+    seeds: Sequence[SeedLike], config: SimConfig, cache: WorldCache | None = None
+) -> Worlds:
+    """The :class:`Worlds` of :func:`scenarios_for`'s episodes (same cache): the same maps,
+    starts and paths, and the states the noise and controller streams start from."""
+    ws = _cached_worlds(seeds, config, cache)
+    b = len(ws)
+    rows, cols = config.grid_shape
+    t1 = config.max_step + 1
+    if not b:
+        return Worlds(
+            np.zeros((0, rows, cols), bool),
+            np.zeros((0, 2)),
+            np.zeros(0),
+            np.zeros((0, t1, 2)),
+            np.zeros((0, 3, STATE_WORDS), np.uint64),
+        )
+    return Worlds(
+        occupancy=np.stack([w.occupancy for w in ws]),
+        robot_start=np.stack([w.robot_start for w in ws]),
+        robot_heading=np.array([w.robot_heading for w in ws], dtype=np.float64),
+        object_path=np.stack([w.object_path for w in ws]),
+        streams=np.stack([w.streams for w in ws]),
+    )
+
+
+def _cached_worlds(
+    seeds: Sequence[SeedLike], config: SimConfig, cache: WorldCache | None
+) -> list[_World]:
+    """The episodes' worlds in order: from ``cache`` or drawn (once per distinct seed)."""
     cache = WORLD_CACHE if cache is None else cache
     keys = [(config, *_seed_key(s)) for s in seed_sequences(seeds)]
     worlds: dict[tuple[object, ...], _World] = {}
@@ -183,7 +254,7 @@ def scenarios_for(
     cache.hits += len(worlds)
     cache.misses += len(missing)
     if missing:
-        sc, states = _generate(list(missing.values()), config)
+        sc, states, streams = _generate(list(missing.values()), config)
         for i, k in enumerate(missing):
             w = _World(
                 sc.occupancy[i],
@@ -192,10 +263,11 @@ def scenarios_for(
                 sc.object_path[i],
                 sc.object_heading[i],
                 states[i],
+                streams[i],
             )
             worlds[k] = w
             cache.put(k, w)
-    return _assemble([worlds[k] for k in keys], config)
+    return [worlds[k] for k in keys]
 
 
 def _assemble(ws: Sequence[_World], config: SimConfig) -> Scenarios:
@@ -246,8 +318,9 @@ def generate_scenarios(seeds: Sequence[SeedLike], config: SimConfig) -> Scenario
 
 def _generate(
     seeds: Sequence[SeedLike], config: SimConfig
-) -> tuple[Scenarios, list[dict[str, Any]]]:
-    """:func:`generate_scenarios` and each episode's noise stream state before its draws."""
+) -> tuple[Scenarios, list[dict[str, Any]], np.ndarray]:
+    """:func:`generate_scenarios`, each episode's noise stream state before its draws, and
+    the ``(B, 3, STATE_WORDS)`` states of :attr:`Worlds.streams`."""
     seqs = seed_sequences(seeds)
     b = len(seqs)
     rows, cols = config.grid_shape
@@ -260,16 +333,20 @@ def _generate(
     normals = np.empty((b, t1, n_s + n_o))
     uniforms = np.empty((b, t1, 3 * n_s + n_o))
     noise_states: list[dict[str, Any]] = []
+    streams = np.empty((b, 3, STATE_WORDS), dtype=np.uint64)
     for i, ss in enumerate(seqs):
         world, start, obj, noise = (np.random.default_rng(s) for s in _children(ss, 4))
         noise_states.append(dict(noise.bit_generator.state))
+        streams[i, NOISE_NORMALS] = pack_state(noise.bit_generator)
         # Drawn straight into the rows (the same stream as drawing and copying).
         world.random(out=grid_u[i])
         start.random(out=start_u[i])
         obj.standard_normal(out=turn_n[i])
         obj.random(out=side_u[i])
         noise.standard_normal(out=normals[i])
+        streams[i, NOISE_UNIFORMS] = pack_state(noise.bit_generator)
         noise.random(out=uniforms[i])
+        streams[i, CONTROL] = pack_state(np.random.PCG64(control_seed(ss)))
 
     lo, hi = config.start_x_range
     rx = (lo + (hi - lo) * start_u[:, 0]) * config.maxx
@@ -304,7 +381,7 @@ def _generate(
         normals=normals,
         uniforms=uniforms,
     )
-    return sc, noise_states
+    return sc, noise_states, streams
 
 
 def _children(ss: np.random.SeedSequence, n: int) -> list[np.random.SeedSequence]:

@@ -23,7 +23,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robotsim import _jit
+from robotsim import _jit, world
 from robotsim.batch import BatchSim, run_episodes
 from robotsim.config import SimConfig
 from robotsim.controllers import RandomController, ReactiveController
@@ -439,6 +439,7 @@ def test_dispatch_follows_the_environment(monkeypatch: pytest.MonkeyPatch) -> No
 
     for name in names:
         monkeypatch.setattr(_jit, name, counting(name))
+    monkeypatch.setattr(world, "WORLD_CACHE", world.WorldCache(0))  # every world drawn here
     cfg = SimConfig()
     run_episodes("avoid", ReactiveController(cfg), [1, 2], cfg)
     fused = _jit.fused_enabled()
