@@ -24,6 +24,7 @@ from rulelang.ast import Rule
 from rulelang.engine import CoverConfig, EngineConfig
 from rulelang.schema import Schema
 from zeigler.controller import RuleController
+from zeigler.episodes import GroupResult, run_groups
 from zeigler.robot_schema import robot_schema
 from zeigler.task import EvalRequest, Evaluation
 
@@ -59,22 +60,21 @@ class _Group:
     record: bool = False
 
 
-@dataclass(frozen=True, slots=True)
-class _GroupResult:
-    payoff: np.ndarray
-    success: np.ndarray
-    set_firings: np.ndarray  # (b, n)
-    covers: tuple[Rule, ...]  # in (episode, creation) order
-    cover_firings: np.ndarray  # (b, k)
-    total: np.ndarray
-    r0_fired: tuple[int, ...]
-    steps: np.ndarray
-    states: tuple[np.ndarray, ...] | None
-
-
-def _run_job(job: tuple[SimConfig, Schema, tuple[_Group, ...]]) -> tuple[_GroupResult, ...]:
-    """Step every group's problems together in one lock-step batch (one worker's job)."""
+def _run_job(job: tuple[SimConfig, Schema, tuple[_Group, ...]]) -> tuple[GroupResult, ...]:
+    """Step every group's problems together in one lock-step batch (one worker's job): in
+    the compiled loop (``zeigler.episodes``) when it applies, else with one
+    :class:`RuleController` per group (the reference; the same results)."""
     sim, schema, groups = job
+    fast = run_groups(sim, schema, groups)
+    if fast is not None:
+        return fast
+    return _run_job_reference(sim, schema, groups)
+
+
+def _run_job_reference(
+    sim: SimConfig, schema: Schema, groups: Sequence[_Group]
+) -> tuple[GroupResult, ...]:
+    """:func:`_run_job` by ``robotsim.run_episodes`` with a ``RuleController`` per group."""
     ctls = [RuleController(g.rules, g.r0, schema, g.engine_config, record=g.record) for g in groups]
     sizes = [len(g.seeds) for g in groups]
     ctl: BatchController = ctls[0] if len(ctls) == 1 else GroupedController(ctls, sizes)
@@ -92,7 +92,7 @@ def _run_job(job: tuple[SimConfig, Schema, tuple[_Group, ...]]) -> tuple[_GroupR
         )
         r0_fired = sorted({g.r0.index(st.rules[i]) for i, o in enumerate(st.origin) if o == "r0"})
         out.append(
-            _GroupResult(
+            GroupResult(
                 np.asarray(res.payoff[lo:hi], dtype=np.float64),
                 np.asarray(res.success[lo:hi], dtype=bool),
                 st.firings[:, :n],
@@ -235,14 +235,14 @@ class RobotTask:
             from zeigler.parallel import map_batches
 
             results = map_batches(self.executor, _run_job, jobs)
-        pieces: list[list[_GroupResult]] = [[] for _ in requests]
+        pieces: list[list[GroupResult]] = [[] for _ in requests]
         for who, res in zip(job_owner, results, strict=True):
             for k, gr in zip(who, res, strict=True):
                 pieces[k].append(gr)
         return [_merge(pieces[k], len(r.rules), r.record) for k, r in enumerate(requests)]
 
 
-def _merge(parts: Sequence[_GroupResult], n: int, record: bool) -> Evaluation:
+def _merge(parts: Sequence[GroupResult], n: int, record: bool) -> Evaluation:
     """Join a request's pieces (in problem order): set columns first, then the covering
     rules in (episode, creation) order, whatever the jobs were."""
     p = sum(len(b.payoff) for b in parts)

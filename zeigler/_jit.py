@@ -1,0 +1,368 @@
+"""The compiled loop of rule-controlled robot episodes (``zeigler.episodes``): sensing,
+deciding, covering and acting for every active episode of a batch, step after step.
+
+Each step does, episode by episode (ascending), what ``robotsim.run_episodes`` does with
+a ``RuleController`` per rule set: the observation (``robotsim._jit.observe_row``, its
+noise drawn from the episode's noise streams as it goes, ``robotsim._pcg``), the
+decision (``rulelang._jit.decide`` on the stacked tables; a new covering rule's action
+drawn from the episode's controller stream and made by ``rulelang._jit.add_cover``), the
+recorded state, the move (``robotsim._jit.step_row``) and the loss test. Episodes share
+nothing, so doing one episode's whole step before the next gives every episode the
+results of the batched reference.
+
+The object sensors need numpy's ``arctan2`` (not libm's: they differ in the last bit);
+the loop uses libm's and hands back to Python the rows where the difference could
+matter (``robotsim._jit.object_which_sure``: never seen in practice), and when the
+covering rules' arrays are full. :func:`run_loop` says where to resume.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numpy as np
+from numba import njit
+
+from robotsim import _jit as sim
+from robotsim import _pcg
+from rulelang import _jit as rules
+
+__all__ = ["DONE", "FIX_LOSS", "FIX_OBJECTS", "GROW", "fix_loss", "fix_objects", "run_loop"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _njit_no_nrt(fn: F) -> F:
+    """``njit(cache=True)`` without numba's reference counting of arrays (``_nrt=False``):
+    the loop allocates nothing, and its inlined helpers unpack dozens of arrays from
+    their argument tuples per episode and step, each an atomic increment and decrement
+    otherwise (about 0.3 µs a decision). Where numba refuses the option, plain njit."""
+    options: dict[str, Any] = {"cache": True, "_nrt": False}
+    try:
+        return cast(F, njit(**options)(fn))
+    except (KeyError, TypeError, ValueError):
+        return cast(F, njit(cache=True)(fn))
+
+
+#: :func:`run_loop`'s answers: all episodes ended; rows need numpy's arctan2 for their
+#: object sensors (then resume at the decisions) or for their loss test (then resume at
+#: the step's end); the covering rules' arrays need room (resume at the decisions)
+DONE, FIX_OBJECTS, FIX_LOSS, GROW = 0, 1, 2, 3
+#: where :func:`run_loop` starts a step: sensing, deciding and moving, the step's end
+AT_SENSE, AT_DECIDE, AT_END = 0, 1, 2
+
+
+@njit(cache=True, inline="always")
+def _draw_noise(
+    i: int,
+    nstream: np.ndarray,
+    ustream: np.ndarray,
+    nrm: np.ndarray,
+    uni: np.ndarray,
+) -> None:
+    """Episode ``i``'s normals and uniforms of its next step, into ``nrm[i, 0]``, ``uni[i, 0]``."""
+    ki, wi, fi, r, inv_r = _pcg.ZIGGURAT
+    for k in range(nrm.shape[2]):
+        nrm[i, 0, k] = _pcg.standard_normal(nstream, i, ki, wi, fi, r, inv_r)
+    for k in range(uni.shape[2]):
+        uni[i, 0, k] = _pcg.next_double(ustream, i)
+
+
+@_njit_no_nrt
+def run_loop(
+    t: int,
+    at: int,
+    grid: tuple,
+    par: tuple,
+    world: tuple,
+    state: tuple,
+    scratch: tuple,
+    tables: tuple,
+    acts: tuple,
+    groups: tuple,
+    eps: tuple,
+    covers: tuple,
+    domains: tuple,
+    record: tuple,
+) -> tuple[int, int, int]:
+    """Step the episodes from step ``t``, phase ``at``, until they all ended or Python is
+    needed; returns ``(t, answer, rows)``: the step reached, :data:`DONE` /
+    :data:`FIX_OBJECTS` / :data:`FIX_LOSS` / :data:`GROW`, and how many rows of
+    ``scratch``'s fix list need numpy's arctan2.
+
+    The tuples are built by ``zeigler.episodes``: the padded grid; the simulator's
+    parameters; the worlds (starts, object paths, the episodes' streams); the episodes'
+    simulator state (positions ... observations, task flags); scratch rows; the stacked
+    rules and the inference state (``rulelang.stacked``); the recorded states.
+    """
+    flat, plane, stride, cell = grid
+    (
+        ray_offsets,
+        rays_per_cell,
+        sonar_par,
+        object_par,
+        step_of_range,
+        no_obstacle,
+        limits,
+        max_speed,
+        max_step,
+        min_distance,
+        margin,
+    ) = par
+    robot_start, object_path, nstream, ustream, cstream = world
+    (
+        x,
+        y,
+        heading,
+        speed,
+        last_turn,
+        moved,
+        distance,
+        max_disp,
+        bumps,
+        active,
+        failure,
+        survived,
+        end_step,
+        collision_point,
+        obs,
+        fail_on_collision,
+        fail_on_loss,
+        needs_distance,
+    ) = state
+    kin = (x, y, heading, speed, last_turn, moved, distance, max_disp, bumps)
+    ends = (active, failure, survived, end_step, collision_point)
+    nrm, uni, offset, clipped, out, fix, g, picks = scratch
+    rec_base, rec, steps = record
+    cv_count = covers[5]
+    cap = covers[0].shape[0]
+    adom_off = domains[2]
+    n_b = x.shape[0]
+    n_s = ray_offsets.shape[0] // rays_per_cell
+    n_o = int(object_par[0])
+    w_o = object_par[1]
+    half_o = object_par[2]
+    rng_o = object_par[3]
+    collision = 1  # robotsim.tasks.Failure
+    lost = 2
+    too_close = 3
+    while t < max_step:
+        if at == AT_SENSE:
+            n_fix = 0
+            n_live = 0
+            for i in range(n_b):
+                if not active[i]:
+                    continue
+                n_live += 1
+                _draw_noise(i, nstream, ustream, nrm, uni)
+                sim.observe_row(
+                    flat,
+                    plane,
+                    stride,
+                    cell,
+                    i,
+                    i,
+                    t,
+                    x,
+                    y,
+                    heading,
+                    speed,
+                    last_turn,
+                    moved,
+                    ray_offsets,
+                    rays_per_cell,
+                    nrm,
+                    uni,
+                    i,
+                    0,
+                    object_path,
+                    sonar_par,
+                    step_of_range,
+                    no_obstacle,
+                    n_o,
+                    obs,
+                    offset,
+                )
+                which = sim.object_which_sure(
+                    offset[0, i],
+                    offset[1, i],
+                    heading[i],
+                    offset[2, i],
+                    n_o,
+                    w_o,
+                    half_o,
+                    rng_o,
+                    margin,
+                )
+                if which == -2:
+                    fix[n_fix] = i
+                    n_fix += 1
+                else:
+                    sim.object_obs_row(
+                        i,
+                        which,
+                        offset[2, i],
+                        nrm,
+                        uni,
+                        i,
+                        0,
+                        object_par,
+                        n_s,
+                        step_of_range,
+                        no_obstacle,
+                        obs,
+                    )
+            if n_live == 0:
+                return t, DONE, 0
+            at = AT_DECIDE
+            if n_fix:
+                return t, FIX_OBJECTS, n_fix
+        if at == AT_DECIDE:
+            n_live = 0
+            for i in range(n_b):
+                n_live += active[i]
+            if cv_count[0] + n_live > cap:
+                return t, GROW, 0
+            n_fix = 0
+            for i in range(n_b):
+                if not active[i]:
+                    continue
+                if rules.decide(obs, i, out, i, tables, acts, groups, eps, covers, g) != 0:
+                    for a in range(picks.shape[0]):
+                        picks[a] = _pcg.integers(cstream, i, adom_off[a + 1] - adom_off[a])
+                    rules.add_cover(obs, i, out, i, picks, domains, groups, eps, covers)
+                if rec_base[i] >= 0:
+                    row = rec_base[i] + steps[i]
+                    for k in range(obs.shape[1]):
+                        rec[row, k] = obs[i, k]
+                steps[i] += 1
+                sim.step_row(
+                    flat,
+                    plane,
+                    stride,
+                    cell,
+                    i,
+                    i,
+                    t,
+                    np.float64(out[i, 0]),
+                    np.float64(out[i, 1]),
+                    limits,
+                    max_speed,
+                    kin,
+                    robot_start,
+                    fail_on_collision,
+                    ends,
+                    object_path,
+                    collision,
+                    clipped,
+                    offset,
+                )
+                if active[i] and fail_on_loss[i]:
+                    which = sim.object_which_sure(
+                        offset[0, i],
+                        offset[1, i],
+                        heading[i],
+                        offset[2, i],
+                        n_o,
+                        w_o,
+                        half_o,
+                        rng_o,
+                        margin,
+                    )
+                    if which == -2:
+                        fix[n_fix] = i
+                        n_fix += 1
+                    elif which < 0:
+                        active[i] = False
+                        failure[i] = lost
+                        survived[i] = t
+                        end_step[i] = t
+            at = AT_END
+            if n_fix:
+                return t, FIX_LOSS, n_fix
+        # AT_END: the step is over
+        t += 1
+        at = AT_SENSE
+        if t == max_step:
+            for i in range(n_b):
+                if not active[i]:
+                    continue
+                if max_disp[i] < min_distance and needs_distance[i]:
+                    failure[i] = too_close
+                    end_step[i] = max_step
+                survived[i] = max_step
+                active[i] = False
+    return t, DONE, 0
+
+
+@njit(cache=True)
+def fix_objects(
+    rows: np.ndarray,
+    atan: np.ndarray,
+    heading: np.ndarray,
+    offset: np.ndarray,
+    nrm: np.ndarray,
+    uni: np.ndarray,
+    object_par: np.ndarray,
+    n_s: int,
+    step_of_range: float,
+    no_obstacle: int,
+    obs: np.ndarray,
+) -> None:
+    """The object sensors of ``rows`` from numpy's ``atan = np.arctan2(dy, dx)``."""
+    n_o = int(object_par[0])
+    for r in range(rows.shape[0]):
+        i = rows[r]
+        which = sim._object_which(
+            atan[r], heading[i], offset[2, i], n_o, object_par[1], object_par[2], object_par[3]
+        )
+        sim.object_obs_row(
+            i,
+            which,
+            offset[2, i],
+            nrm,
+            uni,
+            i,
+            0,
+            object_par,
+            n_s,
+            step_of_range,
+            no_obstacle,
+            obs,
+        )
+
+
+@njit(cache=True)
+def fix_loss(
+    rows: np.ndarray,
+    atan: np.ndarray,
+    t: int,
+    heading: np.ndarray,
+    offset: np.ndarray,
+    object_par: np.ndarray,
+    active: np.ndarray,
+    failure: np.ndarray,
+    survived: np.ndarray,
+    end_step: np.ndarray,
+) -> None:
+    """The loss test of ``rows`` (active, failing on loss) from numpy's arctan2."""
+    n_o = int(object_par[0])
+    for r in range(rows.shape[0]):
+        i = rows[r]
+        if (
+            sim._object_which(
+                atan[r],
+                heading[i],
+                offset[2, i],
+                n_o,
+                object_par[1],
+                object_par[2],
+                object_par[3],
+            )
+            < 0
+        ):
+            active[i] = False
+            failure[i] = 2
+            survived[i] = t
+            end_step[i] = t

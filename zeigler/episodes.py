@@ -1,0 +1,351 @@
+"""Rule-controlled robot episodes of many rule sets in one compiled loop: the fast path
+of a :class:`~zeigler.robot_task.RobotTask` job.
+
+:func:`run_groups` runs a job's groups — each a rule set with its R0 set, engine
+configuration, task and seeds — as ``robotsim.run_episodes`` runs them with one
+:class:`~zeigler.controller.RuleController` per group (the reference, which
+``_run_job`` falls back to), and gives the same results bit for bit: the stacked rule
+tables of every group (``rulelang.stacked``) and the episodes' worlds without their noise
+arrays (``robotsim.world.worlds_for``) go into ``zeigler._jit.run_loop``, which senses,
+decides (covering included) and moves every active episode step after step, drawing the
+sensor noise and the covering rules' actions from the episodes' own streams.
+
+The fast path needs numba, both kernel switches on (``ROBOTSIM_JIT`` and
+``RULELANG_JIT`` not ``0``), numba's cos/sin and the PCG64 kernels giving numpy's
+numbers here, and configurations the stacked tables implement (the strength
+strategy without partial matching, dense value tables); :func:`run_groups` returns
+None when one of these is missing.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+from typing import Protocol
+
+import numpy as np
+
+from robotsim.batch import BatchSim, EpisodeResults
+from robotsim.config import SimConfig
+from robotsim.sensors import fused_kernels
+from robotsim.tasks import Failure
+from robotsim.world import CONTROL, NOISE_NORMALS, NOISE_UNIFORMS, worlds_for
+from rulelang.ast import Rule
+from rulelang.engine import EngineConfig
+from rulelang.schema import Schema
+from rulelang.stacked import StackedRules
+
+__all__ = ["GroupResult", "enabled", "run_groups"]
+
+
+class Group(Protocol):
+    """Some consecutive problems of one request (``zeigler.robot_task._Group``)."""
+
+    @property
+    def task(self) -> str: ...
+    @property
+    def engine_config(self) -> EngineConfig: ...
+    @property
+    def rules(self) -> tuple[Rule, ...]: ...
+    @property
+    def r0(self) -> tuple[Rule, ...]: ...
+    @property
+    def seeds(self) -> tuple[np.random.SeedSequence, ...]: ...
+    @property
+    def record(self) -> bool: ...
+
+
+@dataclass(frozen=True, slots=True)
+class GroupResult:
+    """One group's outcome, as a job returns it."""
+
+    payoff: np.ndarray
+    success: np.ndarray
+    set_firings: np.ndarray  # (b, n)
+    covers: tuple[Rule, ...]  # in (episode, creation) order
+    cover_firings: np.ndarray  # (b, k)
+    total: np.ndarray
+    r0_fired: tuple[int, ...]
+    steps: np.ndarray
+    states: tuple[np.ndarray, ...] | None
+
+
+@cache
+def _checked() -> bool:
+    """numba's trig and the PCG64 kernels give numpy's numbers here (once a process)."""
+    if fused_kernels() is None:
+        return False
+    from robotsim import _pcg
+
+    return _pcg.matches_numpy()
+
+
+def enabled() -> bool:
+    """The compiled loop may run: numba, both kernel switches on, the checks hold."""
+    if os.environ.get("RULELANG_JIT", "") == "0" or os.environ.get("ROBOTSIM_JIT", "") == "0":
+        return False
+    from robotsim import _jit
+
+    return _jit.AVAILABLE and _checked()
+
+
+def run_groups(
+    sim: SimConfig, schema: Schema, groups: Sequence[Group], *, margin: float | None = None
+) -> tuple[GroupResult, ...] | None:
+    """Every group's episodes in one compiled loop; None when the fast path does not apply.
+
+    ``margin`` (tests only) widens how far libm's arctan2 may be from numpy's before
+    the row is handed back to numpy (``robotsim._jit.ATAN2_MARGIN``).
+    """
+    if not groups or not enabled():
+        return None
+    stacked = StackedRules.build([(g.rules, g.r0, g.engine_config) for g in groups], schema)
+    if stacked is None or len(schema.sensor_names) != sim.n_obs:
+        return None
+    from robotsim import _jit as sim_jit
+    from zeigler import _jit
+
+    if (int(Failure.COLLISION), int(Failure.LOST), int(Failure.TOO_CLOSE)) != (1, 2, 3):
+        raise AssertionError("zeigler._jit's failure codes are robotsim.tasks.Failure's")
+    sizes = np.array([len(g.seeds) for g in groups], dtype=np.int64)
+    n_b = int(sizes.sum())
+    seeds = [s for g in groups for s in g.seeds]
+    worlds = worlds_for(seeds, sim)
+    bs = BatchSim([g.task for g in groups for _ in g.seeds], worlds, sim)
+    n_s, n_a = len(schema.sensor_names), len(schema.action_names)
+    i64 = np.int64
+
+    # the inference state: per episode its group, pending sequence, firings
+    ep_group = np.repeat(np.arange(len(groups), dtype=i64), sizes)
+    n_of = stacked.n_rules[ep_group]
+    ep_fire_base = np.zeros(n_b, dtype=i64)
+    if n_b:
+        ep_fire_base[1:] = np.cumsum(n_of)[:-1]
+    set_fire = np.zeros(int(n_of.sum()), dtype=i64)
+    total = np.zeros(n_b, dtype=i64)
+    r0_fired = np.zeros(int(stacked.n_r0.sum()), dtype=np.bool_)
+    head = np.full(n_b, -1, dtype=i64)
+    tail = np.full(n_b, -1, dtype=i64)
+    eps = (
+        ep_group,
+        np.full(n_b, -1, dtype=i64),
+        np.zeros(n_b, dtype=i64),
+        total,
+        ep_fire_base,
+        set_fire,
+        r0_fired,
+        head,
+        tail,
+    )
+    covers = _cover_arrays(max(64, 2 * n_b), n_s, n_a)
+
+    # recorded states: max_step rows for each recorded episode
+    recorded = np.repeat(np.array([g.record for g in groups], dtype=bool), sizes)
+    rec_base = np.full(n_b, -1, dtype=i64)
+    rec_base[recorded] = np.arange(int(recorded.sum()), dtype=i64) * sim.max_step
+    rec = np.zeros((int(recorded.sum()) * sim.max_step, n_s), dtype=np.int32)
+    steps = np.zeros(n_b, dtype=i64)
+
+    streams = worlds.streams
+    nstream = np.ascontiguousarray(streams[:, NOISE_NORMALS])
+    ustream = np.ascontiguousarray(streams[:, NOISE_UNIFORMS])
+    cstream = np.ascontiguousarray(streams[:, CONTROL])
+    n_n = sim.no_of_sensors + sim.no_of_object_sensors
+    n_u = 3 * sim.no_of_sensors + sim.no_of_object_sensors
+    nrm = np.zeros((n_b, 1, n_n))
+    uni = np.zeros((n_b, 1, n_u))
+    offset = np.zeros((3, n_b))
+    scratch = (
+        nrm,
+        uni,
+        offset,
+        np.zeros((n_b, 2), dtype=i64),
+        np.zeros((n_b, n_a), dtype=i64),
+        np.zeros(n_b, dtype=i64),
+        np.zeros(max(stacked.max_cols, 1), dtype=i64),
+        np.zeros(n_a, dtype=i64),
+    )
+    g = bs.grid
+    grid = (g.flat, g.plane, g.stride, g.cell)
+    step = float(sim.step_of_range)
+    par = (
+        bs._ray_offsets,
+        sim.rays_per_cell,
+        bs._sonar_par,
+        bs._object_par,
+        step,
+        sim.no_obstacle,
+        bs._limits,
+        sim.max_speed,
+        sim.max_step,
+        float(sim.min_distance),
+        float(sim_jit.ATAN2_MARGIN if margin is None else margin),
+    )
+    world = (worlds.robot_start, worlds.object_path, nstream, ustream, cstream)
+    state = (
+        bs.x,
+        bs.y,
+        bs.heading,
+        bs.speed,
+        bs.last_turn,
+        bs.moved,
+        bs.distance,
+        bs.max_disp,
+        bs.bumps,
+        bs.active,
+        bs.failure,
+        bs.survived,
+        bs.end_step,
+        bs.collision_point,
+        bs.obs,
+        bs.fail_on_collision,
+        bs.fail_on_loss,
+        bs.needs_distance,
+    )
+    record = (rec_base, rec, steps)
+    t, at = 0, _jit.AT_SENSE
+    while True:
+        t, answer, n_fix = _jit.run_loop(
+            t,
+            at,
+            grid,
+            par,
+            world,
+            state,
+            scratch,
+            stacked.tables,
+            stacked.acts,
+            stacked.groups,
+            eps,
+            covers,
+            stacked.domains,
+            record,
+        )
+        if answer == _jit.DONE:
+            break
+        rows = scratch[5][:n_fix].copy()
+        if answer == _jit.FIX_OBJECTS:
+            atan = np.arctan2(offset[0, rows], offset[1, rows])
+            _jit.fix_objects(
+                rows,
+                atan,
+                bs.heading,
+                offset,
+                nrm,
+                uni,
+                bs._object_par,
+                sim.no_of_sensors,
+                step,
+                sim.no_obstacle,
+                bs.obs,
+            )
+            at = _jit.AT_DECIDE
+        elif answer == _jit.FIX_LOSS:
+            atan = np.arctan2(offset[0, rows], offset[1, rows])
+            _jit.fix_loss(
+                rows,
+                atan,
+                t,
+                bs.heading,
+                offset,
+                bs._object_par,
+                bs.active,
+                bs.failure,
+                bs.survived,
+                bs.end_step,
+            )
+            at = _jit.AT_END
+        else:  # GROW
+            covers = _grow(covers, 2 * covers[0].shape[0])
+            at = _jit.AT_DECIDE
+    bs.t = t
+    res = bs.results()
+    return _results(groups, sizes, stacked, schema, res, eps, covers, rec_base, rec, steps)
+
+
+def _cover_arrays(cap: int, n_s: int, n_a: int) -> tuple[np.ndarray, ...]:
+    """Room for ``cap`` covering rules: bounds, next-in-episode links, actions, firings,
+    and their count."""
+    i64 = np.int64
+    return (
+        np.zeros((cap, n_s), dtype=i64),
+        np.zeros((cap, n_s), dtype=i64),
+        np.full(cap, -1, dtype=i64),
+        np.zeros((cap, n_a), dtype=i64),
+        np.zeros(cap, dtype=i64),
+        np.zeros(1, dtype=i64),
+    )
+
+
+def _grow(covers: tuple[np.ndarray, ...], cap: int) -> tuple[np.ndarray, ...]:
+    """The cover arrays with room for ``cap`` rules, the rules so far kept."""
+    new = _cover_arrays(cap, covers[0].shape[1], covers[3].shape[1])
+    n = int(covers[5][0])
+    for a, b in zip(new[:5], covers[:5], strict=True):
+        a[:n] = b[:n]
+    new[5][0] = n
+    return new
+
+
+def _results(
+    groups: Sequence[Group],
+    sizes: np.ndarray,
+    stacked: StackedRules,
+    schema: Schema,
+    res: EpisodeResults,
+    eps: tuple[np.ndarray, ...],
+    covers: tuple[np.ndarray, ...],
+    rec_base: np.ndarray,
+    rec: np.ndarray,
+    steps: np.ndarray,
+) -> tuple[GroupResult, ...]:
+    """Each group's :class:`GroupResult` from the loop's arrays."""
+    from rulelang.stacked import CoverBuilder
+
+    payoff = np.asarray(res.payoff, dtype=np.float64)
+    success = np.asarray(res.success, dtype=bool)
+    total, ep_fire_base, set_fire, r0_fired, head = eps[3], eps[4], eps[5], eps[6], eps[7]
+    cv_lo, cv_hi, cv_next, cv_act, cv_fire = covers[:5]
+    build = CoverBuilder(schema)
+    out = []
+    lo = 0
+    for k, g in enumerate(groups):
+        b = int(sizes[k])
+        hi = lo + b
+        n = int(stacked.n_rules[k])
+        base = int(ep_fire_base[lo]) if b else 0
+        firings = set_fire[base : base + b * n].reshape(b, n).copy()
+        ids: list[int] = []
+        owner: list[int] = []
+        for e in range(lo, hi):
+            c = int(head[e])
+            while c >= 0:
+                ids.append(c)
+                owner.append(e - lo)
+                c = int(cv_next[c])
+        cover_firings = np.zeros((b, len(ids)), dtype=np.int64)
+        if ids:
+            cover_firings[owner, np.arange(len(ids))] = cv_fire[ids]
+        rules = tuple(build.rule(cv_lo[c], cv_hi[c], cv_act[c]) for c in ids)
+        r0_base = int(stacked.r0_base[k])
+        fired = np.flatnonzero(r0_fired[r0_base : r0_base + int(stacked.n_r0[k])])
+        states = None
+        if g.record:
+            states = tuple(rec[rec_base[e] : rec_base[e] + steps[e]].copy() for e in range(lo, hi))
+        out.append(
+            GroupResult(
+                payoff[lo:hi].copy(),
+                success[lo:hi].copy(),
+                firings,
+                rules,
+                cover_firings,
+                total[lo:hi].copy(),
+                tuple(int(i) for i in fired),
+                steps[lo:hi].copy(),
+                states,
+            )
+        )
+        lo = hi
+    return tuple(out)
