@@ -92,12 +92,18 @@ def enabled() -> bool:
 
 
 def run_groups(
-    sim: SimConfig, schema: Schema, groups: Sequence[Group], *, margin: float | None = None
+    sim: SimConfig,
+    schema: Schema,
+    groups: Sequence[Group],
+    *,
+    margin: float | None = None,
+    cover_room: int | None = None,
 ) -> tuple[GroupResult, ...] | None:
     """Every group's episodes in one compiled loop; None when the fast path does not apply.
 
-    ``margin`` (tests only) widens how far libm's arctan2 may be from numpy's before
-    the row is handed back to numpy (``robotsim._jit.ATAN2_MARGIN``).
+    For tests: ``margin`` widens how far libm's arctan2 may be from numpy's before a row
+    is handed to numpy (``robotsim._jit.ATAN2_MARGIN``), ``cover_room`` is the covering
+    rules the arrays first have room for (they grow when full).
     """
     if not groups or not enabled():
         return None
@@ -139,7 +145,7 @@ def run_groups(
         head,
         tail,
     )
-    covers = _cover_arrays(max(64, 2 * n_b), n_s, n_a)
+    covers = _cover_arrays(max(64, 2 * n_b) if cover_room is None else cover_room, n_s, n_a)
 
     # recorded states: max_step rows for each recorded episode
     recorded = np.repeat(np.array([g.record for g in groups], dtype=bool), sizes)
@@ -258,7 +264,7 @@ def run_groups(
             )
             at = _jit.AT_END
         else:  # GROW
-            covers = _grow(covers, 2 * covers[0].shape[0])
+            covers = _grow(covers, max(2 * covers[0].shape[0], int(covers[5][0]) + n_b))
             at = _jit.AT_DECIDE
     bs.t = t
     res = bs.results()
