@@ -518,6 +518,53 @@ def object_which_sure(
 
 
 @_njit_inline
+def _ray(
+    flat: np.ndarray,
+    plane: int,
+    stride: int,
+    c: float,
+    i: int,
+    xi: float,
+    yi: float,
+    a: float,
+    k: int,
+    rng: float,
+    rays: tuple,
+    same_pos: bool,
+    rays_per_cell: int,
+) -> None:
+    """Cast ray ``k`` along angle ``a`` (radians) from ``(xi, yi)`` into ``rays`` (its angle,
+    hit distance, cosine and sine at index ``k``), reusing the
+    episode's last step's rays (``rays``: their angles, distances, cosines and sines,
+    and the position they were cast from) when one had the very same angle: its
+    distance when the robot has not moved (the grid does not change), else its cosine
+    and sine. The candidates are this ray and its neighbours one or two cells away
+    (a turn of one or two cells' width)."""
+    ray_a, ray_d, ray_c, ray_s, _ = rays
+    n = ray_a.shape[1]
+    found = False
+    for q in (0, -rays_per_cell, rays_per_cell, -2 * rays_per_cell, 2 * rays_per_cell):
+        m = k + q
+        if m >= 0 and m < n and ray_a[i, m] == a:
+            found = True
+            break
+    if found:
+        ca = ray_c[i, m]
+        sa = ray_s[i, m]
+        d = ray_d[i, m] if same_pos else _walk_one(flat, plane, stride, c, i, xi, yi, ca, sa, rng)
+    else:
+        ca = np.cos(a)
+        sa = np.sin(a)
+        d = _walk_one(flat, plane, stride, c, i, xi, yi, ca, sa, rng)
+    # A slot may be overwritten before a later ray reads it: it then holds this step's
+    # ray from this position, as good a match.
+    ray_a[i, k] = a
+    ray_d[i, k] = d
+    ray_c[i, k] = ca
+    ray_s[i, k] = sa
+
+
+@_njit_inline
 def observe_row(
     flat: np.ndarray,
     plane: int,
@@ -545,9 +592,19 @@ def observe_row(
     n_object: int,
     obs: np.ndarray,
     offset: np.ndarray,
+    rays: tuple,
+    use_rays: bool,
 ) -> None:
     """:func:`observe_kernel` for episode ``i`` (``offset`` column ``r``), its noise read
-    from ``normals[ni, nt]`` and ``uniforms[ni, nt]``."""
+    from ``normals[ni, nt]`` and ``uniforms[ni, nt]``.
+
+    With ``use_rays``, ``rays`` is ``(angles, distances, cosines, sines, position)``
+    ``(B, R)``, ``(B, 2)`` of each episode's last step: a ray cast along the very same
+    angle as then takes its cosine and sine from there, and its distance too when the
+    robot is where it was (the same floats: the walk depends on nothing else); the
+    arrays then hold this step's rays. A robot at rest half of the time and not turning
+    half of the time makes this worth it.
+    """
     ns = ray_offsets.shape[0] // rays_per_cell
     rng = sonar[0]
     sd = sonar[1]
@@ -556,12 +613,18 @@ def observe_row(
     xi = x[i]
     yi = y[i]
     hi = heading[i]
+    ray_d, ray_xy = rays[1], rays[4]
+    same_pos = use_rays and ray_xy[i, 0] == xi and ray_xy[i, 1] == yi
     k = 0
     for s in range(ns):
         d = 0.0
         for j in range(rays_per_cell):
             a = (hi + ray_offsets[k]) * _DEG
-            v = _walk_one(flat, plane, stride, c, i, xi, yi, np.cos(a), np.sin(a), rng)
+            if use_rays:
+                _ray(flat, plane, stride, c, i, xi, yi, a, k, rng, rays, same_pos, rays_per_cell)
+                v = ray_d[i, k]
+            else:
+                v = _walk_one(flat, plane, stride, c, i, xi, yi, np.cos(a), np.sin(a), rng)
             d = v if j == 0 else _min(d, v)
             k += 1
         seen = np.isfinite(d)
@@ -571,6 +634,9 @@ def observe_row(
         if ghost:
             noisy = uniforms[ni, nt, 2 * ns + s] * rng
         obs[i, 1 + s] = _quantise(noisy, real or ghost, step, rng, no_obstacle)
+    if use_rays:
+        ray_xy[i, 0] = xi
+        ray_xy[i, 1] = yi
     _object_offset(xi, yi, object_path[i, t, 0], object_path[i, t, 1], r, offset)
     obs[i, 0] = speed[i]
     obs[i, 1 + ns + n_object] = last_turn[i]
@@ -613,6 +679,8 @@ def observe_kernel(
     (:func:`_walk_one`) along ``cos((h + offset) * DEG)``; a cell reads the least of its
     rays, then noise and :func:`_quantise` as in the numpy code (SPEC §2).
     """
+    none = np.zeros((0, 0))
+    rays = (none, none, none, none, none)
     for r in range(idx.shape[0]):
         i = idx[r]
         observe_row(
@@ -642,6 +710,8 @@ def observe_kernel(
             n_object,
             obs,
             offset,
+            rays,
+            False,
         )
 
 

@@ -139,10 +139,20 @@ def _seed_key(s: SeedLike) -> tuple[object, ...]:
     return (ss.entropy, tuple(ss.spawn_key), ss.pool_size)
 
 
+#: a small number for each configuration seen: cache keys hold it instead of the
+#: configuration, whose hash (of every field) would be computed at each lookup
+_CONFIG_TOKENS: dict[SimConfig, int] = {}
+
+
+def _config_token(config: SimConfig) -> int:
+    return _CONFIG_TOKENS.setdefault(config, len(_CONFIG_TOKENS))
+
+
 @dataclass(frozen=True, slots=True)
 class _World:
-    """One cached episode: its static arrays, its noise stream before the draws, and the
-    states of :attr:`Worlds.streams`."""
+    """One cached episode: its static arrays (each with a leading axis of one, so that a
+    batch is one ``np.concatenate``), its noise stream before the draws, and the states
+    of :attr:`Worlds.streams`."""
 
     occupancy: np.ndarray
     robot_start: np.ndarray
@@ -227,11 +237,11 @@ def worlds_for(
             np.zeros((0, 3, STATE_WORDS), np.uint64),
         )
     return Worlds(
-        occupancy=np.stack([w.occupancy for w in ws]),
-        robot_start=np.stack([w.robot_start for w in ws]),
+        occupancy=np.concatenate([w.occupancy for w in ws]),
+        robot_start=np.concatenate([w.robot_start for w in ws]),
         robot_heading=np.array([w.robot_heading for w in ws], dtype=np.float64),
-        object_path=np.stack([w.object_path for w in ws]),
-        streams=np.stack([w.streams for w in ws]),
+        object_path=np.concatenate([w.object_path for w in ws]),
+        streams=np.concatenate([w.streams for w in ws]),
     )
 
 
@@ -240,7 +250,8 @@ def _cached_worlds(
 ) -> list[_World]:
     """The episodes' worlds in order: from ``cache`` or drawn (once per distinct seed)."""
     cache = WORLD_CACHE if cache is None else cache
-    keys = [(config, *_seed_key(s)) for s in seed_sequences(seeds)]
+    token = _config_token(config)
+    keys = [(token, *_seed_key(s)) for s in seed_sequences(seeds)]
     worlds: dict[tuple[object, ...], _World] = {}
     missing: dict[tuple[object, ...], SeedLike] = {}
     for k, s in zip(keys, seeds, strict=True):
@@ -256,14 +267,15 @@ def _cached_worlds(
     if missing:
         sc, states, streams = _generate(list(missing.values()), config)
         for i, k in enumerate(missing):
+            one = slice(i, i + 1)
             w = _World(
-                sc.occupancy[i],
-                sc.robot_start[i],
+                sc.occupancy[one],
+                sc.robot_start[one],
                 float(sc.robot_heading[i]),
-                sc.object_path[i],
-                sc.object_heading[i],
+                sc.object_path[one],
+                sc.object_heading[one],
                 states[i],
-                streams[i],
+                streams[one],
             )
             worlds[k] = w
             cache.put(k, w)
@@ -284,11 +296,13 @@ def _assemble(ws: Sequence[_World], config: SimConfig) -> Scenarios:
         gen.random(out=uniforms[i])
     rows, cols = config.grid_shape
     return Scenarios(
-        occupancy=np.stack([w.occupancy for w in ws]) if b else np.zeros((0, rows, cols), bool),
-        robot_start=np.stack([w.robot_start for w in ws]) if b else np.zeros((0, 2)),
+        occupancy=np.concatenate([w.occupancy for w in ws])
+        if b
+        else np.zeros((0, rows, cols), bool),
+        robot_start=np.concatenate([w.robot_start for w in ws]) if b else np.zeros((0, 2)),
         robot_heading=np.array([w.robot_heading for w in ws], dtype=np.float64),
-        object_path=np.stack([w.object_path for w in ws]) if b else np.zeros((0, t1, 2)),
-        object_heading=np.stack([w.object_heading for w in ws]) if b else np.zeros((0, t1)),
+        object_path=np.concatenate([w.object_path for w in ws]) if b else np.zeros((0, t1, 2)),
+        object_heading=(np.concatenate([w.object_heading for w in ws]) if b else np.zeros((0, t1))),
         normals=normals,
         uniforms=uniforms,
     )

@@ -627,9 +627,10 @@ def add_cover(
     dom_off, dom_vals, adom_off, adom_vals = domains
     g_cfg, cfg_window, cfg_exclude = groups[2], groups[4], groups[5]
     ep_group, total, ep_cov_head, ep_cov_tail = eps[0], eps[3], eps[7], eps[8]
-    cv_lo, cv_hi, cv_next, cv_act, cv_fire, cv_count = covers
+    cv_lo, cv_hi, cv_next, cv_act, cv_fire, cv_count, cv_ep = covers
     c = cv_count[0]
     cv_count[0] = c + 1
+    cv_ep[c] = b
     cfg = g_cfg[ep_group[b]]
     win = cfg_window[cfg]
     for k in range(cv_lo.shape[1]):

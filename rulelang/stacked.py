@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rulelang.ast import Action, Condition, Rule, Setting
+from rulelang.ast import Action, Condition, Rule, Setting, natural_key
 from rulelang.engine import EngineConfig, FrozenPolicy
 from rulelang.matcher import Strategy
 from rulelang.schema import Schema
@@ -248,31 +248,88 @@ class CoverBuilder:
 
     A cover's row of lower and upper bounds (the int64 extremes where it has no
     condition) and its action row give the rule ``make_cover_rule`` made: its
-    conditions in schema order (the rule sorts them), one action setting every control
-    variable, strength 0. Equal conditions and actions are made once and shared.
+    conditions in the order a rule keeps them (by :func:`~rulelang.ast.natural_key`),
+    one action setting every control variable, strength 0. Equal conditions and
+    actions are made once and shared (and so pickled once).
     """
 
     def __init__(self, schema: Schema) -> None:
-        self._sensors = schema.sensor_names
+        names = schema.sensor_names
+        self._sensors = names
         self._actions = schema.action_names
+        self._order = sorted(range(len(names)), key=lambda k: natural_key(names[k]))
         self._conds: dict[tuple[int, int, int], Condition] = {}
         self._acts: dict[tuple[int, ...], Action] = {}
-        self._none = np.iinfo(np.int64).min
+        self._none = int(np.iinfo(np.int64).min)
 
     def rule(self, lo: np.ndarray, hi: np.ndarray, act: np.ndarray) -> Rule:
         """The covering rule with bounds ``lo``, ``hi`` and action row ``act``."""
-        conds = []
-        for k, (a, b) in enumerate(zip(lo.tolist(), hi.tolist(), strict=True)):
-            if a == self._none:
-                continue
-            key = (k, a, b)
-            c = self._conds.get(key)
-            if c is None:
-                c = self._conds[key] = Condition(self._sensors[k], a, b)
-            conds.append(c)
-        values = tuple(act.tolist())
+        return self.rules(lo[None, :], hi[None, :], act[None, :])[0]
+
+    def rules(self, lo: np.ndarray, hi: np.ndarray, act: np.ndarray) -> list[Rule]:
+        """The covering rules of rows of bounds ``lo``, ``hi`` (C, S) and actions (C, A)."""
+        n_c = lo.shape[0]
+        if n_c == 0:
+            return []
+        order = np.asarray(self._order, dtype=np.int64)
+        lo_o, hi_o = lo[:, order], hi[:, order]
+        con = lo_o != self._none
+        col = np.broadcast_to(order, lo_o.shape)[con]
+        # one Condition per distinct (sensor, lo, hi), in row order
+        uniq, inv = _distinct_rows(np.stack([col, lo_o[con], hi_o[con]], axis=1))
+        made = [self._condition(k, a, b) for k, a, b in uniq.tolist()]
+        flat = [made[j] for j in inv.tolist()]
+        ends = np.cumsum(con.sum(axis=1)).tolist()
+        acts_u, acts_inv = _distinct_rows(act)
+        actions = [(self._action(tuple(v)),) for v in acts_u.tolist()]
+        out = []
+        start = 0
+        for end, a in zip(ends, acts_inv.reshape(-1).tolist(), strict=True):
+            out.append(_cover(tuple(flat[start:end]), actions[a]))
+            start = end
+        return out
+
+    def _condition(self, k: int, lo: int, hi: int) -> Condition:
+        c = self._conds.get((k, lo, hi))
+        if c is None:
+            c = self._conds[(k, lo, hi)] = Condition(self._sensors[k], lo, hi)
+        return c
+
+    def _action(self, values: tuple[int, ...]) -> Action:
         action = self._acts.get(values)
         if action is None:
             settings = tuple(Setting(n, v) for n, v in zip(self._actions, values, strict=True))
             action = self._acts[values] = Action(settings)
-        return Rule(tuple(conds), (action,), 0.0)
+        return action
+
+
+def _distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(a, axis=0, return_inverse=True)`` for an int64 (N, K) array, as one
+    integer per row when the rows' ranges allow (sorting rows as bytes is far slower)."""
+    if a.shape[0] == 0:
+        return a, np.zeros(0, dtype=np.int64)
+    mn = a.min(axis=0)
+    span = a.max(axis=0) - mn + 1
+    if float(np.prod(span.astype(np.float64))) < 2.0**62:
+        weights = np.concatenate([np.cumprod(span[::-1])[::-1][1:], [1]])
+        code = (a - mn) @ weights
+        _, first, inv = np.unique(code, return_index=True, return_inverse=True)
+        return a[first], inv.reshape(-1)
+    uniq, inv = np.unique(a, axis=0, return_inverse=True)
+    return uniq, inv.reshape(-1)
+
+
+_new = object.__new__
+_set = object.__setattr__
+
+
+def _cover(conditions: tuple[Condition, ...], actions: tuple[Action, ...]) -> Rule:
+    """``Rule(conditions, actions, 0.0)`` for conditions already in a rule's order, made
+    as unpickling makes a rule (``rulelang.ast._restore``), without sorting them again:
+    the fields set directly."""
+    r = _new(Rule)
+    _set(r, "conditions", conditions)
+    _set(r, "actions", actions)
+    _set(r, "strength", 0.0)
+    _set(r, "span", None)
+    return r

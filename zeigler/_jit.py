@@ -133,7 +133,7 @@ def run_loop(
     ) = state
     kin = (x, y, heading, speed, last_turn, moved, distance, max_disp, bumps)
     ends = (active, failure, survived, end_step, collision_point)
-    nrm, uni, offset, clipped, out, fix, g, picks = scratch
+    nrm, uni, offset, clipped, out, fix, g, picks, rays = scratch
     rec_base, rec, steps = record
     cv_count = covers[5]
     cap = covers[0].shape[0]
@@ -183,6 +183,8 @@ def run_loop(
                     n_o,
                     obs,
                     offset,
+                    rays,
+                    True,
                 )
                 which = sim.object_which_sure(
                     offset[0, i],

@@ -145,7 +145,7 @@ def run_groups(
         head,
         tail,
     )
-    covers = _cover_arrays(max(64, 2 * n_b) if cover_room is None else cover_room, n_s, n_a)
+    covers = _cover_arrays(max(64, 4 * n_b) if cover_room is None else cover_room, n_s, n_a)
 
     # recorded states: max_step rows for each recorded episode
     recorded = np.repeat(np.array([g.record for g in groups], dtype=bool), sizes)
@@ -172,6 +172,7 @@ def run_groups(
         np.zeros(n_b, dtype=i64),
         np.zeros(max(stacked.max_cols, 1), dtype=i64),
         np.zeros(n_a, dtype=i64),
+        _ray_cache(n_b, len(sim.ray_offsets)),
     )
     g = bs.grid
     grid = (g.flat, g.plane, g.stride, g.cell)
@@ -271,9 +272,21 @@ def run_groups(
     return _results(groups, sizes, stacked, schema, res, eps, covers, rec_base, rec, steps)
 
 
+def _ray_cache(n_b: int, n_rays: int) -> tuple[np.ndarray, ...]:
+    """Each episode's last rays (``robotsim._jit.observe_row``): angles (NaN: none yet, so
+    nothing matches), distances, cosines, sines, and the position they were cast from."""
+    return (
+        np.full((n_b, n_rays), np.nan),
+        np.zeros((n_b, n_rays)),
+        np.zeros((n_b, n_rays)),
+        np.zeros((n_b, n_rays)),
+        np.full((n_b, 2), np.nan),
+    )
+
+
 def _cover_arrays(cap: int, n_s: int, n_a: int) -> tuple[np.ndarray, ...]:
     """Room for ``cap`` covering rules: bounds, next-in-episode links, actions, firings,
-    and their count."""
+    their count, and each one's episode."""
     i64 = np.int64
     return (
         np.zeros((cap, n_s), dtype=i64),
@@ -282,6 +295,7 @@ def _cover_arrays(cap: int, n_s: int, n_a: int) -> tuple[np.ndarray, ...]:
         np.zeros((cap, n_a), dtype=i64),
         np.zeros(cap, dtype=i64),
         np.zeros(1, dtype=i64),
+        np.zeros(cap, dtype=i64),
     )
 
 
@@ -289,8 +303,8 @@ def _grow(covers: tuple[np.ndarray, ...], cap: int) -> tuple[np.ndarray, ...]:
     """The cover arrays with room for ``cap`` rules, the rules so far kept."""
     new = _cover_arrays(cap, covers[0].shape[1], covers[3].shape[1])
     n = int(covers[5][0])
-    for a, b in zip(new[:5], covers[:5], strict=True):
-        a[:n] = b[:n]
+    for k in (0, 1, 2, 3, 4, 6):
+        new[k][:n] = covers[k][:n]
     new[5][0] = n
     return new
 
@@ -312,9 +326,15 @@ def _results(
 
     payoff = np.asarray(res.payoff, dtype=np.float64)
     success = np.asarray(res.success, dtype=bool)
-    total, ep_fire_base, set_fire, r0_fired, head = eps[3], eps[4], eps[5], eps[6], eps[7]
-    cv_lo, cv_hi, cv_next, cv_act, cv_fire = covers[:5]
-    build = CoverBuilder(schema)
+    total, ep_fire_base, set_fire, r0_fired = eps[3], eps[4], eps[5], eps[6]
+    cv_lo, cv_hi, _, cv_act, cv_fire = covers[:5]
+    n_cov = int(covers[5][0])
+    # every covering rule in (episode, creation) order: creation order is their number
+    by_ep = np.argsort(covers[6][:n_cov], kind="stable")
+    owner = covers[6][by_ep]
+    rules = CoverBuilder(schema).rules(cv_lo[by_ep], cv_hi[by_ep], cv_act[by_ep])
+    fire = cv_fire[by_ep]
+    bounds = np.searchsorted(owner, np.concatenate([[0], np.cumsum(sizes)]))
     out = []
     lo = 0
     for k, g in enumerate(groups):
@@ -323,18 +343,10 @@ def _results(
         n = int(stacked.n_rules[k])
         base = int(ep_fire_base[lo]) if b else 0
         firings = set_fire[base : base + b * n].reshape(b, n).copy()
-        ids: list[int] = []
-        owner: list[int] = []
-        for e in range(lo, hi):
-            c = int(head[e])
-            while c >= 0:
-                ids.append(c)
-                owner.append(e - lo)
-                c = int(cv_next[c])
-        cover_firings = np.zeros((b, len(ids)), dtype=np.int64)
-        if ids:
-            cover_firings[owner, np.arange(len(ids))] = cv_fire[ids]
-        rules = tuple(build.rule(cv_lo[c], cv_hi[c], cv_act[c]) for c in ids)
+        c0, c1 = int(bounds[k]), int(bounds[k + 1])
+        cover_firings = np.zeros((b, c1 - c0), dtype=np.int64)
+        cover_firings[owner[c0:c1] - lo, np.arange(c1 - c0)] = fire[c0:c1]
+        group_covers = tuple(rules[c0:c1])
         r0_base = int(stacked.r0_base[k])
         fired = np.flatnonzero(r0_fired[r0_base : r0_base + int(stacked.n_r0[k])])
         states = None
@@ -345,7 +357,7 @@ def _results(
                 payoff[lo:hi].copy(),
                 success[lo:hi].copy(),
                 firings,
-                rules,
+                group_covers,
                 cover_firings,
                 total[lo:hi].copy(),
                 tuple(int(i) for i in fired),

@@ -133,6 +133,7 @@ def run_stacked(
         np.zeros((cap, n_a), np.int64),
         np.zeros(cap, np.int64),
         np.zeros(1, np.int64),
+        np.zeros(cap, np.int64),
     )
     gens = [np.random.default_rng(seed + e) for e in range(n_b)]
     g = np.zeros(max(built.max_cols, 1), np.int64)
