@@ -45,9 +45,10 @@ def _njit_no_nrt(fn: F) -> F:
         return cast(F, njit(cache=True)(fn))
 
 
-#: :func:`run_loop`'s answers: all episodes ended; rows need numpy's arctan2 for their
-#: object sensors (then resume at the decisions) or for their loss test (then resume at
-#: the step's end); the covering rules' arrays need room (resume at the decisions)
+#: :func:`run_loop`'s answers: all episodes ended; the episode reached needs numpy's
+#: arctan2 for its object sensors (then resume at the decision) or for its loss test
+#: (then resume at the step's end); the covering rules' arrays need room (resume at the
+#: decision)
 DONE, FIX_OBJECTS, FIX_LOSS, GROW = 0, 1, 2, 3
 #: where :func:`run_loop` starts a step: sensing, deciding and moving, the step's end
 AT_SENSE, AT_DECIDE, AT_END = 0, 1, 2
@@ -71,8 +72,9 @@ def _draw_noise(
 
 @_njit_no_nrt
 def run_loop(
-    t: int,
-    at: int,
+    b0: int,
+    t0: int,
+    at0: int,
     grid: tuple,
     par: tuple,
     world: tuple,
@@ -86,15 +88,18 @@ def run_loop(
     domains: tuple,
     record: tuple,
 ) -> tuple[int, int, int]:
-    """Step the episodes from step ``t``, phase ``at``, until they all ended or Python is
-    needed; returns ``(t, answer, rows)``: the step reached, :data:`DONE` /
-    :data:`FIX_OBJECTS` / :data:`FIX_LOSS` / :data:`GROW`, and how many rows of
-    ``scratch``'s fix list need numpy's arctan2.
+    """Run the episodes from episode ``b0`` at step ``t0``, phase ``at0`` (a resumption;
+    ``0, 0, AT_SENSE`` to start) until all ended or Python is needed; returns
+    ``(b, t, answer)``: the episode and step reached and :data:`DONE`,
+    :data:`FIX_OBJECTS`, :data:`FIX_LOSS` or :data:`GROW`.
 
-    The tuples are built by ``zeigler.episodes``: the padded grid; the simulator's
-    parameters; the worlds (starts, object paths, the episodes' streams); the episodes'
-    simulator state (positions ... observations, task flags); scratch rows; the stacked
-    rules and the inference state (``rulelang.stacked``); the recorded states.
+    Each episode runs from its first step to its last before the next one starts: its
+    state, map and rules stay in the cache (stepping all episodes together would touch
+    every episode's few bytes in thirty arrays a step). The tuples are built by
+    ``zeigler.episodes``: the padded grid; the simulator's parameters; the worlds
+    (starts, object paths, the episodes' streams); the episodes' simulator state
+    (positions ... observations, task flags); scratch rows; the stacked rules and the
+    inference state (``rulelang.stacked``); the recorded states.
     """
     flat, plane, stride, cell = grid
     (
@@ -133,12 +138,11 @@ def run_loop(
     ) = state
     kin = (x, y, heading, speed, last_turn, moved, distance, max_disp, bumps)
     ends = (active, failure, survived, end_step, collision_point)
-    nrm, uni, offset, clipped, out, fix, g, picks, rays = scratch
+    nrm, uni, offset, clipped, out, g, picks, rays = scratch
     rec_base, rec, steps = record
     cv_count = covers[5]
     cap = covers[0].shape[0]
     adom_off = domains[2]
-    n_b = x.shape[0]
     n_s = ray_offsets.shape[0] // rays_per_cell
     n_o = int(object_par[0])
     w_o = object_par[1]
@@ -147,14 +151,11 @@ def run_loop(
     collision = 1  # robotsim.tasks.Failure
     lost = 2
     too_close = 3
-    while t < max_step:
-        if at == AT_SENSE:
-            n_fix = 0
-            n_live = 0
-            for i in range(n_b):
-                if not active[i]:
-                    continue
-                n_live += 1
+    for i in range(b0, x.shape[0]):
+        t = t0 if i == b0 else 0
+        at = at0 if i == b0 else AT_SENSE
+        while active[i] and t < max_step:
+            if at == AT_SENSE:
                 _draw_noise(i, nstream, ustream, nrm, uni)
                 sim.observe_row(
                     flat,
@@ -198,38 +199,25 @@ def run_loop(
                     margin,
                 )
                 if which == -2:
-                    fix[n_fix] = i
-                    n_fix += 1
-                else:
-                    sim.object_obs_row(
-                        i,
-                        which,
-                        offset[2, i],
-                        nrm,
-                        uni,
-                        i,
-                        0,
-                        object_par,
-                        n_s,
-                        step_of_range,
-                        no_obstacle,
-                        obs,
-                    )
-            if n_live == 0:
-                return t, DONE, 0
-            at = AT_DECIDE
-            if n_fix:
-                return t, FIX_OBJECTS, n_fix
-        if at == AT_DECIDE:
-            n_live = 0
-            for i in range(n_b):
-                n_live += active[i]
-            if cv_count[0] + n_live > cap:
-                return t, GROW, 0
-            n_fix = 0
-            for i in range(n_b):
-                if not active[i]:
-                    continue
+                    return i, t, FIX_OBJECTS
+                sim.object_obs_row(
+                    i,
+                    which,
+                    offset[2, i],
+                    nrm,
+                    uni,
+                    i,
+                    0,
+                    object_par,
+                    n_s,
+                    step_of_range,
+                    no_obstacle,
+                    obs,
+                )
+                at = AT_DECIDE
+            if at == AT_DECIDE:
+                if cv_count[0] >= cap:
+                    return i, t, GROW
                 if rules.decide(obs, i, out, i, tables, acts, groups, eps, covers, g) != 0:
                     for a in range(picks.shape[0]):
                         picks[a] = _pcg.integers(cstream, i, adom_off[a + 1] - adom_off[a])
@@ -273,29 +261,22 @@ def run_loop(
                         margin,
                     )
                     if which == -2:
-                        fix[n_fix] = i
-                        n_fix += 1
-                    elif which < 0:
+                        return i, t, FIX_LOSS
+                    if which < 0:
                         active[i] = False
                         failure[i] = lost
                         survived[i] = t
                         end_step[i] = t
-            at = AT_END
-            if n_fix:
-                return t, FIX_LOSS, n_fix
-        # AT_END: the step is over
-        t += 1
-        at = AT_SENSE
-        if t == max_step:
-            for i in range(n_b):
-                if not active[i]:
-                    continue
+            # AT_END: the step is over
+            t += 1
+            at = AT_SENSE
+            if active[i] and t == max_step:
                 if max_disp[i] < min_distance and needs_distance[i]:
                     failure[i] = too_close
                     end_step[i] = max_step
                 survived[i] = max_step
                 active[i] = False
-    return t, DONE, 0
+    return x.shape[0], 0, DONE
 
 
 @njit(cache=True)

@@ -169,7 +169,6 @@ def run_groups(
         offset,
         np.zeros((n_b, 2), dtype=i64),
         np.zeros((n_b, n_a), dtype=i64),
-        np.zeros(n_b, dtype=i64),
         np.zeros(max(stacked.max_cols, 1), dtype=i64),
         np.zeros(n_a, dtype=i64),
         _ray_cache(n_b, len(sim.ray_offsets)),
@@ -212,9 +211,10 @@ def run_groups(
         bs.needs_distance,
     )
     record = (rec_base, rec, steps)
-    t, at = 0, _jit.AT_SENSE
+    b, t, at = 0, 0, _jit.AT_SENSE
     while True:
-        t, answer, n_fix = _jit.run_loop(
+        b, t, answer = _jit.run_loop(
+            b,
             t,
             at,
             grid,
@@ -232,7 +232,7 @@ def run_groups(
         )
         if answer == _jit.DONE:
             break
-        rows = scratch[5][:n_fix].copy()
+        rows = np.array([b], dtype=i64)
         if answer == _jit.FIX_OBJECTS:
             atan = np.arctan2(offset[0, rows], offset[1, rows])
             _jit.fix_objects(
@@ -267,7 +267,9 @@ def run_groups(
         else:  # GROW
             covers = _grow(covers, max(2 * covers[0].shape[0], int(covers[5][0]) + n_b))
             at = _jit.AT_DECIDE
-    bs.t = t
+    # Every episode ran to its end: success is the failure code NONE, as the batch's
+    # clock at MAX_STEP makes it (a batch whose episodes all failed early has none).
+    bs.t = sim.max_step
     res = bs.results()
     return _results(groups, sizes, stacked, schema, res, eps, covers, rec_base, rec, steps)
 
@@ -288,9 +290,11 @@ def _cover_arrays(cap: int, n_s: int, n_a: int) -> tuple[np.ndarray, ...]:
     """Room for ``cap`` covering rules: bounds, next-in-episode links, actions, firings,
     their count, and each one's episode."""
     i64 = np.int64
+    # a rule's lower and upper bounds side by side: checking one sensor touches one line
+    bounds = np.zeros((cap, n_s, 2), dtype=i64)
     return (
-        np.zeros((cap, n_s), dtype=i64),
-        np.zeros((cap, n_s), dtype=i64),
+        bounds[:, :, 0],
+        bounds[:, :, 1],
         np.full(cap, -1, dtype=i64),
         np.zeros((cap, n_a), dtype=i64),
         np.zeros(cap, dtype=i64),
