@@ -133,12 +133,6 @@ def take(sc: Scenarios, rows: np.ndarray) -> Scenarios:
     )
 
 
-def _seed_key(s: SeedLike) -> tuple[object, ...]:
-    """What a seed's episode depends on: its entropy, spawn key and pool size."""
-    ss = s if isinstance(s, np.random.SeedSequence) else np.random.SeedSequence(int(s))
-    return (ss.entropy, tuple(ss.spawn_key), ss.pool_size)
-
-
 #: a small number for each configuration seen: cache keys hold it instead of the
 #: configuration, whose hash (of every field) would be computed at each lookup
 _CONFIG_TOKENS: dict[SimConfig, int] = {}
@@ -251,7 +245,8 @@ def _cached_worlds(
     """The episodes' worlds in order: from ``cache`` or drawn (once per distinct seed)."""
     cache = WORLD_CACHE if cache is None else cache
     token = _config_token(config)
-    keys = [(token, *_seed_key(s)) for s in seed_sequences(seeds)]
+    # what an episode depends on: the configuration, its seed's entropy, spawn key, pool size
+    keys = [(token, ss.entropy, tuple(ss.spawn_key), ss.pool_size) for ss in seed_sequences(seeds)]
     worlds: dict[tuple[object, ...], _World] = {}
     missing: dict[tuple[object, ...], SeedLike] = {}
     for k, s in zip(keys, seeds, strict=True):

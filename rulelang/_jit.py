@@ -242,17 +242,19 @@ def _table_intervals(
     cond_col: np.ndarray,
     cond_lo: np.ndarray,
     cond_hi: np.ndarray,
-    u_strength: np.ndarray,
+    t_strength: np.ndarray,
     order: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Table ``t``'s priority order (written to ``order``, a stable sort by strength,
     highest first) and its effective interval per (priority position, sensor): the
-    intersection of the rule's conditions on it, and whether it has any."""
+    intersection of the rule's conditions on it, and whether it has any. ``t_rules``
+    gives each of the table's rules its conditions (``u_cond_off`` ...), ``t_strength``
+    its strength."""
     r0 = t_rule_off[t]
     n = t_rule_off[t + 1] - r0
     key = np.empty(n)
     for i in range(n):
-        key[i] = -u_strength[t_rules[r0 + i]]
+        key[i] = -t_strength[r0 + i]
     perm = np.argsort(key, kind="mergesort")
     lo = np.full((n, n_sensors), _INT_MIN, dtype=np.int64)
     hi = np.full((n, n_sensors), _INT_MAX, dtype=np.int64)
@@ -296,7 +298,7 @@ def table_sizes(
     cond_col: np.ndarray,
     cond_lo: np.ndarray,
     cond_hi: np.ndarray,
-    u_strength: np.ndarray,
+    t_strength: np.ndarray,
     order: np.ndarray,
     sizes: np.ndarray,
 ) -> bool:
@@ -313,7 +315,7 @@ def table_sizes(
             cond_col,
             cond_lo,
             cond_hi,
-            u_strength,
+            t_strength,
             order,
         )
         n_c = 0
@@ -344,7 +346,7 @@ def table_fill(
     cond_col: np.ndarray,
     cond_lo: np.ndarray,
     cond_hi: np.ndarray,
-    u_strength: np.ndarray,
+    t_strength: np.ndarray,
     order: np.ndarray,
     t_col_off: np.ndarray,
     t_row_base: np.ndarray,
@@ -372,7 +374,7 @@ def table_fill(
             cond_col,
             cond_lo,
             cond_hi,
-            u_strength,
+            t_strength,
             order,
         )
         n_w = t_words[t]
@@ -471,11 +473,12 @@ def table_match(
 #
 # One episode's step of :class:`~rulelang.inference.BatchInference` for the strength
 # strategy (no partial matching), from the stacked tables: a pending sequence goes on;
-# else the episode's rule set matches; else its own covering rules (creation order);
-# else the frozen-state answer: nothing (policy ``none``), an R0 rule (the subtask), or
-# a new covering rule, which the caller makes with :func:`add_cover` once it has drawn
-# the rule's action from the episode's stream. The argument tuples are built by
-# ``rulelang.stacked.StackedRules``.
+# else the episode's rule set matches (its winner outranks the covering rules, strength
+# 0, unless its strength is negative: then a matching cover fires instead); else its own
+# covering rules (creation order); else the frozen-state answer: nothing (policy
+# ``none``), an R0 rule (the subtask), or a new covering rule, which the caller makes
+# with :func:`add_cover` once it has drawn the rule's action from the episode's stream.
+# The argument tuples are built by ``rulelang.stacked.StackedRules``.
 
 #: ``g_r0`` codes: the frozen state goes straight to covering; nothing fires
 R0_NONE = -1
@@ -521,7 +524,7 @@ def decide(
     """Episode ``b``'s action for state ``x[b]`` into ``out[ob]``, with the firing counts;
     :data:`NEEDS_COVER` when it is a new covering rule (``out`` untouched)."""
     t_rule_off, t_rules, order, t_col_off, t_row_base, t_words = tables[:6]
-    c_col, c_vmin, c_vmax_off, c_lut_off, lut, rows = tables[6:]
+    c_col, c_vmin, c_vmax_off, c_lut_off, lut, rows, t_strength = tables[6:]
     u_act_off, u_act_len, act_rows, default = acts
     g_table, g_r0, g_r0_base = groups[0], groups[1], groups[3]
     ep_group, ep_pend, ep_pos, total, ep_fire_base, set_fire, r0_fired, ep_cov_head = eps[:8]
@@ -555,7 +558,9 @@ def decide(
         rows,
         g,
     )
-    if w >= 0:
+    # A matching rule of strength >= 0 outranks every covering rule (strength 0, made
+    # later); one of negative strength fires only if none of the episode's covers match.
+    if w >= 0 and (t_strength[t_rule_off[t] + w] >= 0.0 or ep_cov_head[b] < 0):
         set_fire[ep_fire_base[b] + w] += 1
         total[b] += 1
         _fire(t_rules[t_rule_off[t] + w], b, out, ob, acts, eps)
@@ -576,6 +581,11 @@ def decide(
                 out[ob, a] = cv_act[c, a]
             return DECIDED
         c = cv_next[c]
+    if w >= 0:  # negative strength, and no cover matches
+        set_fire[ep_fire_base[b] + w] += 1
+        total[b] += 1
+        _fire(t_rules[t_rule_off[t] + w], b, out, ob, acts, eps)
+        return DECIDED
     r0 = g_r0[grp]
     if r0 == FROZEN_NOTHING:
         for a in range(n_a):

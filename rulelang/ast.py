@@ -173,7 +173,15 @@ class Rule:
         return True
 
     def with_strength(self, strength: float) -> Rule:
-        return Rule(self.conditions, self.actions, strength, self.span)
+        """This rule with another strength; it shares this rule's condition and action
+        tuples (already in order: not sorted again), so tables laid out per body
+        (``rulelang.stacked``) lay them out once."""
+        r = object.__new__(Rule)
+        object.__setattr__(r, "conditions", self.conditions)
+        object.__setattr__(r, "actions", self.actions)
+        object.__setattr__(r, "strength", float(strength))
+        object.__setattr__(r, "span", self.span)
+        return r
 
     def __reduce__(self) -> tuple[object, ...]:
         return (_restore, (Rule, self.conditions, self.actions, self.strength, self.span))

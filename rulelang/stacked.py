@@ -2,13 +2,14 @@
 episodes of all of them at once (SPEC §3).
 
 :class:`StackedRules` takes rule sets, each with its R0 set and engine configuration
-(a *group*), and lays out what ``rulelang._jit.decide`` needs: every distinct rule once
-(its conditions and its actions' rows), every distinct rule set once as a bitset index
-in :class:`~rulelang.matcher.CompiledMatcher`'s layout (so a set and its R0 share
-nothing but rules, and candidates that share a set share its index), and per group its
-set, its frozen-state answer (the R0 subtask, straight to covering, or nothing) and its
-covering configuration. Rules are told apart by identity: a job's rule sets that share
-rule objects (edits of one incumbent) share their rows.
+(a *group*), and lays out what ``rulelang._jit.decide`` needs: every distinct rule body
+once (its conditions and its actions' rows), every distinct rule set once as a bitset
+index in :class:`~rulelang.matcher.CompiledMatcher`'s layout with its rules' strengths
+(candidates that share a set share its index), and per group its set, its frozen-state
+answer (the R0 subtask, straight to covering, or nothing) and its covering
+configuration. Rules and bodies are told apart by identity: a job's rule sets that
+share rule objects, or condition and action tuples (the edits of one incumbent, which
+re-rank strengths), share their rows.
 
 The kernels implement :class:`~rulelang.inference.BatchInference`'s semantics for the
 strength strategy without partial matching; :func:`supported` says whether a
@@ -74,27 +75,31 @@ class StackedRules:
         col = {s: k for k, s in enumerate(schema.sensor_names)}
         act_col = {a: k for k, a in enumerate(schema.action_names)}
         n_s, n_a = len(col), len(act_col)
-        uid: dict[int, int] = {}
+        # A rule's body (its conditions and actions) is laid out once for all the rules
+        # that share its condition and action tuples: the edits of one incumbent share
+        # them (a new strength makes a new rule, not new tuples).
+        body_of: dict[tuple[int, int], int] = {}
         cond_off = [0]
         cond_col: list[int] = []
         cond_lo: list[int] = []
         cond_hi: list[int] = []
-        strength: list[float] = []
         act_off: list[int] = []
         act_len: list[int] = []
         act_rows: list[list[int]] = []
+        keep: list[object] = []  # the tuples whose ids are keys, alive while building
 
         def rule_id(r: Rule) -> int:
-            u = uid.get(id(r))
+            key = (id(r.conditions), id(r.actions))
+            u = body_of.get(key)
             if u is not None:
                 return u
-            u = uid[id(r)] = len(strength)
+            u = body_of[key] = len(act_off)
+            keep.append((r.conditions, r.actions))
             for c in r.conditions:
                 cond_col.append(col[c.sensor])
                 cond_lo.append(c.lo)
                 cond_hi.append(c.hi)
             cond_off.append(len(cond_col))
-            strength.append(r.strength)
             act_off.append(len(act_rows))
             act_len.append(max(len(r.actions), 1))
             for k in range(max(len(r.actions), 1)):
@@ -107,6 +112,7 @@ class StackedRules:
 
         table_of: dict[tuple[int, ...], int] = {}
         table_rules: list[list[int]] = []
+        table_strength: list[float] = []
 
         def table_id(rules: Sequence[Rule]) -> int:
             key = tuple(id(r) for r in rules)
@@ -114,6 +120,7 @@ class StackedRules:
             if t is None:
                 t = table_of[key] = len(table_rules)
                 table_rules.append([rule_id(r) for r in rules])
+                table_strength.extend(r.strength for r in rules)
             return t
 
         cfg_of: dict[tuple[int, tuple[bool, ...]], int] = {}
@@ -149,11 +156,11 @@ class StackedRules:
         c_col_in = np.array(cond_col, dtype=i64)
         c_lo_in = np.array(cond_lo, dtype=i64)
         c_hi_in = np.array(cond_hi, dtype=i64)
-        u_strength = np.array(strength, dtype=np.float64)
+        t_strength = np.array(table_strength, dtype=np.float64)
         order = np.zeros(t_rules.size, dtype=i64)
         n_t = len(table_rules)
         sizes = np.zeros((n_t, 3), dtype=i64)
-        args = (n_s, t_rule_off, t_rules, u_cond_off, c_col_in, c_lo_in, c_hi_in, u_strength)
+        args = (n_s, t_rule_off, t_rules, u_cond_off, c_col_in, c_lo_in, c_hi_in, t_strength)
         if not _jit.table_sizes(*args, order, sizes):
             return None
         t_col_off = np.zeros(n_t + 1, dtype=i64)
@@ -222,6 +229,7 @@ class StackedRules:
             c_lut_off,
             lut,
             rows,
+            t_strength,
         )
         grp = (
             np.array(g_table, dtype=i64),

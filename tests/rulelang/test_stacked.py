@@ -230,3 +230,59 @@ def test_cover_builder_makes_make_cover_rules_rule(window: int) -> None:
             lo[k], hi[k] = cond.lo, cond.hi
         act = np.array([rule.actions[0].as_dict()[n] for n in schema.action_names])
         assert build.rule(lo, hi, act) == rule
+
+
+@settings(max_examples=120, deadline=None)
+@given(case=engines(), seed=st.integers(0, 2**31), shift=st.sampled_from([0.5, 1.0]))
+def test_negative_strengths_decide_as_the_engine(case: Any, seed: int, shift: float) -> None:
+    """Strengths shifted down (some negative): every action and firing as ``Engine.decide``
+    per episode, its covering rules added to its own set — a cover (strength 0) made
+    earlier in the episode outranks a matching rule of negative strength."""
+    schema, rules, r0, cfg = case
+    cfg = EngineConfig(
+        frozen_policy=FrozenPolicy.RECURSION
+        if cfg.frozen_policy is FrozenPolicy.PARTIAL
+        else cfg.frozen_policy,
+        max_depth=cfg.max_depth,
+        cover=cfg.cover,
+    )
+    rules = [Rule(r.conditions, r.actions[:1], r.strength - shift) for r in rules]
+    r0 = [Rule(r.conditions, r.actions[:1], r.strength) for r in r0]  # no sequences here
+    n = 5
+    g = np.random.default_rng(seed)
+    steps = [(_random_states(schema, g, n), g.random(n) < 0.9) for _ in range(14)]
+    outs, (_, eps, _) = run_stacked(schema, [(rules, r0, cfg)], [n], steps, seed)
+    nr = len(rules)
+    for e in range(n):
+        eng = Engine(rules, schema, r0=r0, config=cfg)
+        gen = np.random.default_rng(seed + e)
+        fired = np.zeros(nr, dtype=np.int64)
+        for t, (x, active) in enumerate(steps):
+            if not active[e]:
+                continue
+            state = dict(zip(schema.sensor_names, x[e].tolist(), strict=True))
+            d = eng.decide(state, gen)
+            assert outs[t][e] == [d.action[a] for a in schema.action_names], (e, t)
+            if d.source == "set" and d.winner < nr:
+                fired[d.winner] += 1
+            if d.new_rule is not None:
+                eng.add_rules([d.new_rule])
+        assert eps[5][e * nr : (e + 1) * nr].tolist() == fired.tolist()
+
+
+def test_a_cover_outranks_a_negative_strength_rule() -> None:
+    """The case in words: a state no rule matches makes a cover matching everything; then
+    the shared rule at -1 matches too, and the cover fires (the engine's answer)."""
+    schema = Schema((Variable("a", Domain(0, 0, 1, ())),), (Variable("b", Domain(0, 1, 1, ())),))
+    shared = [Rule((Condition("a", 0, 0),), (Action((Setting("b", 0),)),), -1.0)]
+    cfg = EngineConfig(frozen_policy=FrozenPolicy.RECURSION)
+    steps = [(np.array([[a]], dtype=np.int64), np.ones(1, dtype=bool)) for a in (7, 0, 0)]
+    outs, (_, eps, covers) = run_stacked(schema, [(shared, [], cfg)], [1], steps, 0)
+    assert eps[5].tolist() == [0]  # the shared rule never fired
+    assert int(covers[5][0]) == 1 and int(covers[4][0]) == 3  # one cover, fired three times
+    eng, gen = Engine(shared, schema, config=cfg), np.random.default_rng(0)
+    for (x, _), out in zip(steps, outs, strict=True):
+        d = eng.decide({"a": int(x[0, 0])}, gen)
+        if d.new_rule is not None:
+            eng.add_rules([d.new_rule])
+        assert out[0] == [d.action["b"]]
