@@ -1,4 +1,4 @@
-"""Batched inference over many episodes in lock-step (SPEC §3), with the f_ip / tf_p statistics.
+"""Batched inference over many episodes in lock-step (design.md §3), with f_ip / tf_p statistics.
 
 The semantics (frozen states, covering, sequences, random numbers) are those of
 :mod:`rulelang.engine`; :class:`BatchInference` applies them with numpy to B
@@ -28,7 +28,7 @@ class EpisodeRngs(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class InferenceStats:
-    """Firing counts of a batch run (SPEC §3, §5.2: f_ip and tf_p).
+    """Firing counts of a batch run (docs/design.md §3, §5.2: f_ip and tf_p).
 
     Entry ``i`` is ``rules[i]`` with ``origin[i]``: ``"set"`` for the problem-space
     rules the run started with (entries ``0 .. n_set-1``, in the engine's order),
@@ -56,7 +56,7 @@ class InferenceStats:
 
 
 class BatchInference:
-    """Lock-step inference for ``n_episodes`` episodes (SPEC §3), vectorised with numpy.
+    """Lock-step inference for ``n_episodes`` episodes (docs/design.md §3), vectorised with numpy.
 
     Episodes are independent: a covering rule joins the current set of the
     episode that made it (an engine of its own for that episode), and with
@@ -93,11 +93,13 @@ class BatchInference:
         self._ep_covers: dict[int, list[tuple[Rule, int]]] = {}
         self._ep_entry: dict[int, np.ndarray] = {}
         self._ep_engine: dict[int, Engine] = {}
-        # With the strength strategy a matching shared rule always beats a covering rule
-        # (strength 0, later in order): covers need a look only where nothing matched.
+        # With the strength strategy a matching shared rule of strength >= 0 always beats
+        # a covering rule (strength 0, later in order): covers need a look only where
+        # nothing matched. A negative strength loses to a cover, so it takes the full path.
         self._simple = (
             engine.config.strategy is Strategy.STRENGTH
             and engine.config.frozen_policy is not FrozenPolicy.PARTIAL
+            and all(r.strength >= 0 for r in engine.rules)
         )
         self._entry_episode: list[int] = []
         self.n_episodes = n_episodes

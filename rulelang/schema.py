@@ -1,4 +1,4 @@
-"""Schemas: the discrete domains of the sensors and control variables of rules (SPEC §2).
+"""Schemas: the discrete domains of the sensors and control variables of rules (docs/design.md §2).
 
 A schema knows nothing of robots: the robot's schema is built by
 ``zeigler.robot_schema`` from the simulator's parameters. A rule file may also
@@ -42,8 +42,8 @@ class Domain:
         if len(vs) == 1:
             return cls(vs[0], vs[0], 1)
         step = vs[1] - vs[0]
-        grid = list(range(vs[0], vs[-1] + 1, step))
-        if grid == vs:
+        grid = range(vs[0], vs[-1] + 1, step)
+        if len(grid) == len(vs) and all(a == b for a, b in zip(grid, vs, strict=True)):
             return cls(vs[0], vs[-1], step)
         # Irregular: smallest grid prefix plus extras.
         return cls(vs[0], vs[0], 1, tuple(vs[1:]))
@@ -93,7 +93,7 @@ class Variable:
 class Schema:
     """Sensors (left-hand side) and control variables (right-hand side) with their domains.
 
-    ``aliases`` maps accepted synonyms to canonical names (SPEC D2:
+    ``aliases`` maps accepted synonyms to canonical names (docs/design.md D2:
     ``change_in_direction`` → ``change_in_angle``). Sensor order is the order of
     columns in batched state arrays.
     """
@@ -144,6 +144,11 @@ class Schema:
         """A "did you mean" candidate for an unknown name, or None."""
         pool = list(self.action_names if actions else self.sensor_names)
         pool += [a for a, c in self.aliases.items() if c in pool]
+        # A similarity of 0.6 needs the lengths within a factor 7/3 (ratio = 2M / (a + b)
+        # with M <= the shorter): a much longer name is nobody's near miss.
+        longest = max((len(p) for p in pool), default=0)
+        if 3 * len(name) > 7 * longest:
+            return None
         close = difflib.get_close_matches(name, pool, n=1, cutoff=0.6)
         return close[0] if close else None
 

@@ -1,4 +1,4 @@
-"""Cooperative coevolution: one Zeigler per species plus the collaboration (SPEC §6).
+"""Cooperative coevolution: one Zeigler per species plus the collaboration (docs/design.md §6).
 
 Per generation (:meth:`Coevolution.step`):
 
@@ -97,10 +97,10 @@ HELD_OUT_KEY = 9
 #: ZeiglerConfig changes a coevolution makes for every instance (``zeigler evolve`` with two
 #: or more seed files; :func:`coevolution_zeigler_config`): best mode searches around the
 #: best-so-far set, which runs with the strengths it was accepted with. Held-out
-#: collaboration success over 24 run seeds, 41.1% against 37.6% with SPEC §5's best mode
-#: (the fourth session's track seed; with the fifth's, 56.2% both, run seeds 1-8);
-#: one species alone keeps SPEC §5's (better from a weak seed; docs/fidelity.md,
-#: "Coevolution — the fourth session").
+#: collaboration success over 24 run seeds, 41.1% against 37.6% with design.md §5's best
+#: mode (with an earlier track seed; with the current one, 56.2% both, run seeds 1-8);
+#: one species alone keeps docs/design.md §5's (better from a weak seed; docs/fidelity.md,
+#: "Coevolution: the track seed, and search around the incumbent").
 COEVOLUTION_SEARCH: Mapping[str, str] = {"best_mode": "incumbent", "strength_from": "incumbent"}
 
 Remerge = Literal["on-change", "every"]
@@ -118,10 +118,18 @@ def alone_fitness(
 ) -> list[float]:
     """Each rule set's fitness in a merge (``CoevolutionConfig.fitness="combined"``): its
     mean payoff alone on ``seeds`` of ``task`` (R0 = the set itself), all in one batch."""
+    return _alone_fitness(task, rule_sets, seeds)[0]
+
+
+def _alone_fitness(
+    task: Task, rule_sets: Sequence[Sequence[Rule]], seeds: Sequence[np.random.SeedSequence]
+) -> tuple[list[float], int]:
+    """:func:`alone_fitness` and the robot-steps it ran."""
     evs = evaluate_requests(
         [EvalRequest(task, tuple(rs), tuple(rs), tuple(seeds)) for rs in rule_sets]
     )
-    return [float(np.mean(ev.payoff)) for ev in evs]
+    steps = sum(int(ev.steps.sum()) for ev in evs if ev.steps is not None)
+    return [float(np.mean(ev.payoff)) for ev in evs], steps
 
 
 def held_out_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
@@ -137,8 +145,8 @@ class CoevolutionConfig:
         merge_problems: combined-task episodes the representatives run together
             to collect the states they are merged on (100: the merged set then acts
             nearly as the representatives do together; held-out collaboration success
-            61.3% against 56.2% with 10, docs/fidelity.md "Coevolution — the fifth
-            session").
+            61.3% against 56.2% with 10, docs/fidelity.md "Coevolution: a tracker that
+            does not speed up into obstacles").
         feedback_weight: factor on the collaboration credit fed back to species rules.
         remerge: ``"on-change"`` (when a species' best-so-far changed) or ``"every"``
             generation.
@@ -159,12 +167,18 @@ class CoevolutionConfig:
             species' configuration. The merged set is two to three times the size
             of a representative; with the species' M its own selection keeps a
             third of it and its best-so-far stalls after the first merges (held-out
-            measurements in docs/fidelity.md, "Coevolution — the measurements").
+            measurements in docs/fidelity.md, "Coevolution: the measurements behind the
+            collaboration's defaults").
+        collaboration_budget: racing learner: the collaboration's race may run this many
+            times the species' episodes a generation (``RacingConfig.episodes``): the
+            collaboration is what the run is for, and it is already good, so its gains
+            are small and its candidates must run on all their problems to be seen
+            (docs/design.md §8.5).
         collaboration_accept_z: the collaboration's ``ZeiglerConfig.accept_z``: a new
             collaboration set replaces the best-so-far only when its paired re-test
             gain is this many standard errors (2: held-out success over run seeds 1–8
             73.8% against 72.8% with 0 and no run below 72%, docs/fidelity.md
-            "Coevolution — the sixth session").
+            "Coevolution: a tracker that slows beside the object").
     """
 
     merge_problems: int = 100
@@ -174,6 +188,7 @@ class CoevolutionConfig:
     reseed: bool = True
     fitness: Fitness = "combined"
     collaboration_scale: float = 3.0
+    collaboration_budget: float = 8.0
     collaboration_accept_z: float = 2.0
 
     def __post_init__(self) -> None:
@@ -189,9 +204,10 @@ class CoevolutionConfig:
             raise ZeiglerError(f"strengths must be 'joint' or 'credit', not {self.strengths!r}")
         if self.fitness not in ("combined", "own"):
             raise ZeiglerError(f"fitness must be 'combined' or 'own', not {self.fitness!r}")
-        scale = self.collaboration_scale
-        if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
-            raise ZeiglerError(f"collaboration_scale must be > 0, not {scale!r}")
+        for name in ("collaboration_scale", "collaboration_budget"):
+            scale = getattr(self, name)
+            if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
+                raise ZeiglerError(f"{name} must be > 0, not {scale!r}")
         check_accept_z("collaboration_accept_z", self.collaboration_accept_z)
         if not isinstance(self.reseed, bool):
             raise ZeiglerError(f"reseed must be true or false, not {self.reseed!r}")
@@ -298,6 +314,7 @@ class MergeReport:
     silent: int
     kinds: tuple[tuple[str, int], ...]
     injected: int
+    steps: int = 0  # robot-steps the merge ran (fitness alone, states together)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -306,12 +323,20 @@ class MergeReport:
             "silent": self.silent,
             "kinds": [list(k) for k in self.kinds],
             "injected": self.injected,
+            "steps": self.steps,
         }
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> MergeReport:
         kinds = tuple((str(k), int(n)) for k, n in d["kinds"])
-        return cls(int(d["rules"]), int(d["states"]), int(d["silent"]), kinds, int(d["injected"]))
+        return cls(
+            int(d["rules"]),
+            int(d["states"]),
+            int(d["silent"]),
+            kinds,
+            int(d["injected"]),
+            int(d.get("steps", 0)),
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -468,6 +493,7 @@ class Coevolution:
         #: the merge made after the last species generation (reported with the
         #: collaboration generation that runs on it)
         self._last_merge: MergeReport | None = None
+        self._merge_steps = 0
         if _state is None:
             for i, s in enumerate(self.specs):
                 seq = np.random.SeedSequence(self.seed, spawn_key=(SPECIES_KEY, i))
@@ -480,7 +506,7 @@ class Coevolution:
     def step(self) -> CoevolutionReport:
         """One generation of every species, with the collaboration's pending generation.
 
-        The collaboration runs one generation behind the species (issue 7): its
+        The collaboration runs one generation behind the species: its
         generation g uses the merge made after the species' generation g, and is
         evaluated in one batch with the species' generation g + 1, which does not
         depend on it. Then the collaboration concludes and feeds its credit back
@@ -561,7 +587,7 @@ class Coevolution:
         scale = float(self.coevo.collaboration_scale)
         if self.config.model == "racing":  # the race's budget is scaled
             rc = self.config.racing
-            episodes = max(1, round(rc.episodes * scale))
+            episodes = max(1, round(rc.episodes * float(self.coevo.collaboration_budget)))
             return self.config.replace(racing=dataclasses.replace(rc, episodes=episodes))
         c = self.config.replace(accept_z=float(self.coevo.collaboration_accept_z))
         if scale == 1.0:
@@ -586,10 +612,14 @@ class Coevolution:
         seeds = np.random.SeedSequence(self.seed, spawn_key=(MERGE_KEY, g)).spawn(
             self.coevo.merge_problems
         )
+        self._merge_steps = 0
         if self.coevo.fitness == "combined":
-            fits = alone_fitness(self.tasks["combined"], [r.rules for r in reps], seeds)
+            fits, self._merge_steps = _alone_fitness(
+                self.tasks["combined"], [r.rules for r in reps], seeds
+            )
             reps = [dataclasses.replace(r, fitness=f) for r, f in zip(reps, fits, strict=True)]
         states = self.collector.collect(reps, seeds)
+        self._merge_steps += len(states)
         merged = merge_on_states(reps, states)
         if not merged.rules:
             # Nobody fired anywhere: fall back to every representative rule as it is.
@@ -651,7 +681,12 @@ class Coevolution:
                 injected = len(fresh)
         states = sum(merged.states) + merged.silent
         return MergeReport(
-            len(merged.rules), states, merged.silent, tuple(sorted(kinds.items())), injected
+            len(merged.rules),
+            states,
+            merged.silent,
+            tuple(sorted(kinds.items())),
+            injected,
+            self._merge_steps + merged.silent,
         )
 
     def _offer(self, collab: _Offerable, merged: MergedSet) -> int:
@@ -784,7 +819,7 @@ def _inject(z: Zeigler, rules: Sequence[Rule]) -> tuple[int, ...]:
 
     The rules run in the next generation alongside the selected ones, so they get
     a rating and can be selected from then on (a rule that only sat in the master
-    set would have no rating, SPEC D6).
+    set would have no rating, docs/design.md D6).
     """
     if not rules:
         return ()
@@ -847,7 +882,7 @@ class RobotStateCollector:
 def fallback_rules(best: Sequence[Rule], r0: Sequence[Rule]) -> tuple[Rule, ...]:
     """R0 as rules to append to ``best`` so the file alone acts as ``best`` did with R0.
 
-    In training a frozen state runs the subtask with R0 before covering (SPEC §3);
+    In training a frozen state runs the subtask with R0 before covering (docs/design.md §3);
     ``zeigler run`` evaluates a file with R0 = the file itself, so a set that
     relied on R0 would cover with random actions instead. Appended at strength 0
     after every rule of ``best`` (strengths are >= 0 and ties go to the earlier
@@ -936,6 +971,7 @@ def history_lines(report: CoevolutionReport) -> list[dict[str, Any]]:
         if report.merge is not None:
             extra["merged_rules"] = report.merge.rules
             extra["merge_states"] = report.merge.states
+            extra["merge_steps"] = report.merge.steps
             extra["merge_kinds"] = dict(report.merge.kinds)
             extra["injected"] = report.merge.injected
         out.append(report_line(COLLABORATION, report.collaboration, extra))

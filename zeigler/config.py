@@ -1,4 +1,4 @@
-"""The configuration of one Zeigler adaptive system (SPEC §5, decisions D4-D8, D10)."""
+"""The configuration of one Zeigler adaptive system (docs/design.md §5, decisions D4-D8, D10)."""
 
 from __future__ import annotations
 
@@ -40,14 +40,19 @@ class RacingConfig:
         confirm_problems: most problems of the confirmation pool, never used to choose a
             candidate, where the finalists' paired gain is tested.
         start_problems: problems the incumbent runs on first, shared by the two pools in
-            the ratio of their sizes (so that the first generations are cheap, when
-            gains are large).
+            the ratio of their sizes; None: both pools full from the start (a smaller
+            start makes the first generations cheap, for runs on a small budget).
         fresh_problems: new problems per generation; they join the confirmation pool,
             whose oldest move to the screening pool to keep the ratio (the pools grow
             to their sizes), whose oldest retire.
         proposals: candidate edits made per generation (before the race).
         episodes: episodes the race may run per generation (its budget; a candidate
             runs only on the problems where it decides otherwise than the incumbent).
+        entrants: most candidates that enter the race once the incumbent solves at least
+            half of the screening problems: gains are then rare and small, and running
+            a few of the best in the entry order on all their problems finds more of
+            them than racing many on a few; below that, gains are large and as many
+            enter as the budget pays for (docs/design.md §8).
         stages: successive-halving stages; survivors halve after each.
         first_runs: changed problems each candidate runs on in the first stage; the
             number doubles with every stage.
@@ -57,38 +62,45 @@ class RacingConfig:
         min_changed: ... and its result differs from the incumbent's on at least this
             many confirmation problems.
         penalty: in the race's entry order, a problem the incumbent solves where the
-            candidate decides otherwise counts this much against the failed ones.
+            candidate decides otherwise counts this much against the failed ones; None:
+            the pool's failures per success, so that a change that touches problems at
+            random scores 0 and the score counts the failed problems it touches beyond
+            that.
         max_rules: no insertion beyond this many rules.
+        tabu_generations: a finalist that was not accepted is not proposed again for
+            this many generations while the incumbent stays (a retry would test it
+            again on mostly the same problems).
     """
 
-    screen_problems: int = 600
-    confirm_problems: int = 1200
-    start_problems: int = 300
+    screen_problems: int = 1000
+    confirm_problems: int = 2000
+    start_problems: int | None = None
     fresh_problems: int = 60
     proposals: int = 300
-    episodes: int = 4000
+    episodes: int = 2500
+    entrants: int = 24
     stages: int = 6
     first_runs: int = 8
     finalists: int = 3
     accept_z: float = 2.0
     min_changed: int = 5
-    penalty: float = 0.5
+    penalty: float | None = None
     max_rules: int = 256
+    tabu_generations: int = 10
 
     def __post_init__(self) -> None:
-        names = ("screen_problems", "confirm_problems", "start_problems", "proposals", "episodes")
-        for name in names:
+        for name in ("screen_problems", "confirm_problems", "proposals", "episodes"):
             _check_int(name, getattr(self, name), 1)
-        for name in ("stages", "first_runs", "finalists", "max_rules"):
+        for name in ("entrants", "stages", "first_runs", "finalists", "max_rules"):
             _check_int(name, getattr(self, name), 1)
-        for name in ("fresh_problems", "min_changed"):
+        for name in ("fresh_problems", "min_changed", "tabu_generations"):
             _check_int(name, getattr(self, name), 0)
         check_accept_z("accept_z", self.accept_z)
         p = self.penalty
-        if isinstance(p, bool) or not isinstance(p, int | float) or not p >= 0:
-            raise ZeiglerError(f"penalty must be a number >= 0, not {p!r}")
-        if self.start_problems < 2:
-            raise ZeiglerError("start_problems must be at least 2 (one a pool)")
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int | float) or not p >= 0):
+            raise ZeiglerError(f"penalty must be a number >= 0 or null, not {p!r}")
+        if self.start_problems is not None:
+            _check_int("start_problems", self.start_problems, 2)
 
     def to_json(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -130,9 +142,9 @@ class ZeiglerConfig:
             parameters), or the dissertation's loop: ``"original"`` (fixed problem
             set, and-combination, action sequences) or ``"modified"`` (fresh problems
             each generation, one action per rule), dissertation 3.2 / 3.3.
-        max_population: size of the first master set (MAX_POPULATION, SPEC §5).
+        max_population: size of the first master set (MAX_POPULATION, docs/design.md §5).
         problem_space_size: initial and maximum M, the size of the problem space
-            r_g selected from the master set (SPEC D8).
+            r_g selected from the master set (docs/design.md D8).
         p_best: P, best mode takes the M+P best-rated rules, reduced to M.
         p_random: P_c, experimental mode adds P_c random master rules.
         mutation: probability that a generated rule has its action replaced (0.25).
@@ -140,18 +152,18 @@ class ZeiglerConfig:
         and_combination: probability that a crossed pair is also and-combined
             (original model only).
         weeding_period: W, weed every W generations.
-        weeding_k: K, the weeding bound is ``K / generation`` (SPEC D4/D6).
-        incubation: generations a new rule is spared from weeding (SPEC D6).
+        weeding_k: K, the weeding bound is ``K / generation`` (docs/design.md D4/D6).
+        incubation: generations a new rule is spared from weeding (docs/design.md D6).
         problems: training problems per generation (|P|).
         retest_problems: fresh problems a candidate best-so-far is re-tested on (D10).
         accept_z: a candidate replaces the best-so-far only if its paired re-test gain
             exceeds this many standard errors of the per-problem differences (0: any
-            gain; D10, docs/fidelity.md "Coevolution — the sixth session").
+            gain; D10, docs/fidelity.md "Coevolution: a tracker that slows beside the object").
         max_step: episode length the task is built with (MAX_STEP).
         new_rule_strength: a new rule starts at strength 0 or its parent's (D7).
         max_conditions: most conditions of a random first-population rule.
         strength_from: what a rule's strength (conflict-resolution order) is the
-            normalised value of: its ``rating`` (SPEC D7) or its ``utility``,
+            normalised value of: its ``rating`` (docs/design.md D7) or its ``utility``,
             credit per unit of utilization (docs/fidelity.md D7); ``incumbent``:
             the rules of the best-so-far set keep the strengths they ran with
             there (D10: the set that was accepted is the set that runs again),
@@ -163,7 +175,7 @@ class ZeiglerConfig:
             first-population rules up to M (``"random"``) or the seed rules alone
             (``"seed"``; M then starts at the seed's size).
         best_mode: what best mode selects: the M+P best-rated rules reduced to M
-            (``"rated"``, SPEC §5) or the best-so-far set's rules, topped up by
+            (``"rated"``, docs/design.md §5) or the best-so-far set's rules, topped up by
             rating when weeding took some (``"incumbent"``: best mode then tries the
             new rules against the accepted set; docs/fidelity.md "First population"; a
             coevolution sets it, zeigler.coevolve.COEVOLUTION_SEARCH).

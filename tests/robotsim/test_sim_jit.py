@@ -441,6 +441,9 @@ def test_dispatch_follows_the_environment(monkeypatch: pytest.MonkeyPatch) -> No
         monkeypatch.setattr(_jit, name, counting(name))
     monkeypatch.setattr(world, "WORLD_CACHE", world.WorldCache(0))  # every world drawn here
     cfg = SimConfig()
+    from robotsim.world import WORLD_CACHE
+
+    WORLD_CACHE.clear()  # the worlds are drawn (the object paths computed) in this run
     run_episodes("avoid", ReactiveController(cfg), [1, 2], cfg)
     fused = _jit.fused_enabled()
     assert calls["object_paths_kernel"] == (1 if _jit.trig_matches_numpy() else 0)

@@ -1,4 +1,4 @@
-"""The production system (SPEC §3): frozen states, conflict resolution, sequences, statistics."""
+"""The production system (design.md §3): frozen states, conflicts, sequences, statistics."""
 
 from __future__ import annotations
 
@@ -352,6 +352,27 @@ def test_firings_sum_to_total_firings(case: Any, seed: int) -> None:
     per_episode = [len(run.episode_engine(e).rules) - len(rules) for e in range(b)]
     assert sum(per_episode) == len(run.new_rules)
     assert all(0 <= s.episode[i] < b for i in s.indices("cover"))
+
+
+def test_a_covering_rule_beats_a_matching_rule_of_negative_strength_in_a_batch() -> None:
+    """A cover (strength 0) made earlier in the episode outranks a shared rule at -1."""
+    schema = Schema(
+        sensors=(Variable("a", Domain(0, 0, 1, ())),),
+        actions=(Variable("b", Domain(0, 1, 1, ())),),
+        aliases={},
+    )
+    shared = [Rule((Condition("a", 0, 0),), (Action((Setting("b", 0),)),), -1.0)]
+    cfg = EngineConfig(strategy=Strategy.STRENGTH, frozen_policy=FrozenPolicy.RECURSION)
+    engine = Engine(shared, schema, config=cfg)
+    run = BatchInference(engine, 1, rng(0))
+    mirror, g = engine.copy(), rng(0)
+    for a in (7, 0, 0):  # 7 is outside every rule: a cover is made; then a = 0 matches both
+        out = run.step(np.array([[a]]))
+        d = mirror.decide({"a": a}, g)
+        if d.new_rule is not None:
+            mirror.add_rules([d.new_rule])
+        assert out[0].tolist() == [d.action["b"]]
+    assert run.stats.firings[0].tolist() == [0, 3]  # the cover fired every time
 
 
 @settings(max_examples=80, deadline=None)

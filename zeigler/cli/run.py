@@ -1,4 +1,4 @@
-"""`zeigler run`: success rate and payoff of rule files (or a baseline) on held-out maps (SPEC §7).
+"""`zeigler run`: success and payoff of rule files (or a baseline) on held-out maps (design.md §7).
 
 Maps are drawn from ``zeigler.coevolve.held_out_seeds(seed, maps)``, a
 ``SeedSequence`` spawn key no training problem ever uses, so a result is never
@@ -6,7 +6,7 @@ a training score. One rule file runs through the inference engine (R0 = the
 file itself, covering as in training); several rule files run together as a
 collaboration (``zeigler.coevolve.JointController``: at each step the merged
 action of the rules they fire), merged as ``zeigler evolve`` merges its species
-(SPEC §6): a contradiction goes to the fitter file, its fitness being its mean payoff
+(docs/design.md §6): a contradiction goes to the fitter file, its fitness being its mean payoff
 alone on :data:`MERGE_FITNESS_MAPS` combined-task maps apart from the held-out ones
 (a tie: the file given first). So the order of the files does not matter.
 A run directory stands for its ``collaboration.rule`` (or its only species file).
@@ -16,8 +16,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import sys
+import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rulelang.errors import ZeiglerError
 from zeigler.cli._args import non_negative, output_console, positive
@@ -29,6 +33,9 @@ from zeigler.heldout import (
 )
 
 __all__ = ["load_rule_files", "merge_fitness", "wilson_interval"]
+
+if TYPE_CHECKING:
+    import numpy as np
 
 HELP = "run rule files (or a baseline) on held-out maps: success rate with a 95% interval"
 
@@ -88,13 +95,107 @@ class _TracedRules:
         return self.run.step(obs, active)
 
 
-def run(args: argparse.Namespace) -> int:
+#: Held-out maps run at once: ``zeigler run`` holds one chunk's episodes, whatever ``--maps``.
+MAP_CHUNK = 500
+
+
+def held_out_chunks(
+    seed: int, n: int, chunk: int = MAP_CHUNK
+) -> Iterator[list[np.random.SeedSequence]]:
+    """``held_out_seeds(seed, n)`` in lists of at most ``chunk``, made as they are needed.
+
+    Child ``i`` of a ``SeedSequence`` is ``SeedSequence(entropy, spawn_key=(*key, i))``
+    (numpy's ``spawn``), so map ``i`` is the same whether ``n`` maps are made at once
+    or chunk by chunk.
+    """
     import numpy as np
+
+    from zeigler.coevolve import held_out_seeds
+
+    first = held_out_seeds(seed, 1)[0]
+    key = tuple(first.spawn_key[:-1])
+    for a in range(0, n, chunk):
+        yield [
+            np.random.SeedSequence(first.entropy, spawn_key=(*key, i), pool_size=first.pool_size)
+            for i in range(a, min(n, a + chunk))
+        ]
+
+
+class _Tally:
+    """Successes, payoff and failures of episodes, chunk by chunk."""
+
+    def __init__(self, *, per_map: bool = False) -> None:
+        self.n = 0
+        self.wins = 0
+        self.failures: dict[int, int] = {}
+        self.per_map = per_map
+        self.success_by_map: list[int] = []
+        self.payoff_by_map: list[float] = []
+        self._payoffs: list[float] = []  # one sum per chunk
+        self._one = 0.0  # the mean of the last chunk
+
+    def add(self, res: Any) -> None:
+        import numpy as np
+
+        self.n += int(res.success.size)
+        self.wins += int(np.sum(res.success))
+        codes, counts = np.unique(res.failure, return_counts=True)
+        for c, m in zip(codes.tolist(), counts.tolist(), strict=True):
+            self.failures[int(c)] = self.failures.get(int(c), 0) + int(m)
+        self._payoffs.append(float(np.sum(res.payoff)))
+        self._one = float(np.mean(res.payoff)) if res.payoff.size else 0.0
+        if self.per_map:
+            self.success_by_map.extend(int(v) for v in res.success)
+            self.payoff_by_map.extend(round(float(v), 6) for v in res.payoff)
+
+    def mean_payoff(self) -> float:
+        """The mean payoff (one chunk: numpy's mean of it, as without chunks)."""
+        if not self.n:
+            return 0.0
+        if len(self._payoffs) == 1:
+            return self._one
+        return math.fsum(self._payoffs) / self.n
+
+
+class _Progress:
+    """One line on a terminal, rewritten after each chunk: maps done, success so far, time."""
+
+    def __init__(self, total: int) -> None:
+        self.total = total
+        self.start = time.monotonic()
+
+    def show(self, tally: _Tally) -> None:
+        if tally.n >= self.total and tally.n <= MAP_CHUNK:
+            return  # one chunk: nothing to follow
+        spent = time.monotonic() - self.start
+        left = spent / tally.n * (self.total - tally.n)
+        sys.stderr.write(
+            f"\r\x1b[2Kmaps {tally.n}/{self.total} ({100 * tally.n / self.total:.1f}%), "
+            f"success {100 * tally.wins / tally.n:.1f}% so far, {_clock(spent)} spent, "
+            f"about {_clock(left)} left (Ctrl-C stops)"
+        )
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.total > MAP_CHUNK:
+            sys.stderr.write("\r\x1b[2K")
+            sys.stderr.flush()
+
+
+def _clock(seconds: float) -> str:
+    s = int(seconds)
+    days, s = divmod(s, 86400)
+    text = f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+    return f"{days} d {text}" if days else text
+
+
+def run(args: argparse.Namespace) -> int:
 
     from robotsim.batch import run_episodes
     from robotsim.config import SimConfig, SimConfigError, obs_names
     from robotsim.controllers import RandomController, ReactiveController
     from robotsim.tasks import Failure
+    from zeigler.cli._kernels import prepare_kernels
     from zeigler.coevolve import JointController, held_out_seeds
     from zeigler.merge import Representative
     from zeigler.robot_schema import robot_schema
@@ -126,6 +227,7 @@ def run(args: argparse.Namespace) -> int:
             raise ZeiglerError("say which task to run with --task avoid|track|combined")
     if args.trace and len(files) != 1:
         raise ZeiglerError("--trace shows the inference engine of one rule file")
+    prepare_kernels()  # a first compilation is said before any map runs
     controller: Any
     merge: dict[str, float] | None = None  # several files: each one's fitness in the merge
     if args.baseline == "reactive":
@@ -147,22 +249,28 @@ def run(args: argparse.Namespace) -> int:
         controller = JointController(reps, obs_names(sim))
         label = " + ".join(name for name, _ in files)
         merge = {name: round(fit, 6) for (name, _), fit in zip(files, fitness, strict=True)}
-    seeds = held_out_seeds(args.seed, args.maps)
-    res = run_episodes(task, controller, seeds, sim, record=args.render is not None)
-    n = int(res.success.size)
-    wins = int(np.sum(res.success))
+    tally = _Tally(per_map=args.per_map)
+    progress = _Progress(args.maps) if sys.stderr.isatty() else None
+    for k, seeds in enumerate(held_out_chunks(args.seed, args.maps)):
+        res = run_episodes(task, controller, seeds, sim, record=args.render is not None and k == 0)
+        tally.add(res)
+        if k == 0 and args.render:
+            from robotsim.render import render_episode
+
+            try:
+                render_episode(res, args.render, episode=0, config=sim, task=task)
+            except OSError as e:
+                raise ZeiglerError(f"{args.render}: cannot write the picture: {e}") from None
+        if progress is not None:
+            progress.show(tally)
+    if progress is not None:
+        progress.done()
+    n, wins = tally.n, tally.wins
     lo, hi = wilson_interval(wins, n)
     rate = wins / n if n else 0.0
-    mean_payoff = float(np.mean(res.payoff)) if n else 0.0
-    if args.render:
-        from robotsim.render import render_episode
-
-        try:
-            render_episode(res, args.render, episode=0, config=sim)
-        except OSError as e:
-            raise ZeiglerError(f"{args.render}: cannot write the picture: {e}") from None
+    mean_payoff = tally.mean_payoff()
     failures = {
-        f.name.lower(): int(np.sum(res.failure == f)) for f in Failure if f is not Failure.NONE
+        f.name.lower(): tally.failures.get(int(f), 0) for f in Failure if f is not Failure.NONE
     }
     out: dict[str, Any] = {
         "task": task,
@@ -179,8 +287,8 @@ def run(args: argparse.Namespace) -> int:
     if merge is not None:
         out["merge_fitness"] = merge
     if args.per_map:
-        out["success_by_map"] = [int(v) for v in res.success]
-        out["payoff_by_map"] = [round(float(v), 6) for v in res.payoff]
+        out["success_by_map"] = tally.success_by_map
+        out["payoff_by_map"] = tally.payoff_by_map
     if args.json:
         print(json.dumps(out, sort_keys=True))
     else:
@@ -208,6 +316,6 @@ def run(args: argparse.Namespace) -> int:
         traced = _TracedRules(
             Engine(rs.rules, schema, r0=rs.rules, config=default_engine_config(task, sim))
         )
-        run_episodes(task, traced, seeds[:1], sim)
+        run_episodes(task, traced, held_out_seeds(args.seed, 1), sim)
         output_console().print(render_trace(traced.run.trace, traced.run.stats.rules))
     return 0
