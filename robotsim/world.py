@@ -246,7 +246,9 @@ def _cached_worlds(
     cache = WORLD_CACHE if cache is None else cache
     token = _config_token(config)
     # what an episode depends on: the configuration, its seed's entropy, spawn key, pool size
-    keys = [(token, ss.entropy, tuple(ss.spawn_key), ss.pool_size) for ss in seed_sequences(seeds)]
+    keys: list[tuple[object, ...]] = [
+        (token, ss.entropy, tuple(ss.spawn_key), ss.pool_size) for ss in seed_sequences(seeds)
+    ]
     worlds: dict[tuple[object, ...], _World] = {}
     missing: dict[tuple[object, ...], SeedLike] = {}
     for k, s in zip(keys, seeds, strict=True):

@@ -1,5 +1,5 @@
 """Many rule sets compiled into one set of flat tables, for numba kernels that decide for
-episodes of all of them at once (SPEC §3).
+episodes of all of them at once (docs/design.md §3).
 
 :class:`StackedRules` takes rule sets, each with its R0 set and engine configuration
 (a *group*), and lays out what ``rulelang._jit.decide`` needs: every distinct rule body

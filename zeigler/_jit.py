@@ -18,7 +18,9 @@ covering rules' arrays are full. :func:`run_loop` says where to resume.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numpy as np
@@ -31,6 +33,35 @@ from rulelang import _jit as rules
 __all__ = ["DONE", "FIX_LOSS", "FIX_OBJECTS", "GROW", "fix_loss", "fix_objects", "run_loop"]
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _drop_stale_cache() -> None:
+    """numba's on-disk cache keys this module's functions by this file's stamp alone, not
+    by the files of the kernels they inline (``robotsim._jit``, ``robotsim._pcg``,
+    ``rulelang._jit``): when one of those changed since the cache was written, its
+    entries for this module are removed, so the loop is compiled from the current code.
+    The files' digest is kept next to the cache (``__pycache__/_jit.deps``)."""
+    here = Path(__file__)
+    digest = hashlib.sha256()
+    for mod in (sim, _pcg, rules):
+        digest.update(Path(mod.__file__ or "").read_bytes())
+    cache = here.parent / "__pycache__"
+    mark = cache / f"{here.stem}.deps"
+    try:
+        if mark.read_text() == digest.hexdigest():
+            return
+    except OSError:
+        pass
+    try:
+        for f in cache.glob(f"{here.stem}.*.nb[ic]"):
+            f.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        mark.write_text(digest.hexdigest())
+    except OSError:  # a read-only install: numba keeps its cache elsewhere, if at all
+        pass
+
+
+_drop_stale_cache()
 
 
 def _njit_no_nrt(fn: F) -> F:

@@ -1,6 +1,6 @@
 """Stacked rule tables (rulelang.stacked) and the kernels that decide from them
 (rulelang._jit.table_match, decide, add_cover) against CompiledMatcher and
-BatchInference, decision for decision (SPEC §3)."""
+BatchInference, decision for decision (docs/design.md §3)."""
 
 from __future__ import annotations
 

@@ -191,3 +191,37 @@ def same_evaluation(a: Evaluation, b: Evaluation) -> bool:
         and (a.states is None) == (b.states is None)
         and all(eq(u, v) for u, v in zip(a.states or (), b.states or (), strict=True))
     )
+
+
+def test_negative_strengths_equal_the_reference() -> None:
+    """Rule sets with negative strengths (a covering rule made earlier in the episode,
+    strength 0, outranks a matching rule below 0): the loop gives the reference's results."""
+    sim = SimConfig()
+    schema = robot_schema(sim)
+    avoid, track = seed_rules()
+    pop = tuple(initial_population(avoid + track, schema, 60, np.random.default_rng(9)))
+    short = tuple(r.with_strength(r.strength - 0.6) for r in (two_step(), *avoid[:4]))
+    low_track = tuple(r.with_strength(-1.0 - r.strength) for r in track[:5])
+    mixed = tuple(r.with_strength(r.strength - 0.5) for r in pop)
+    # from step 30 on a rule at -0.5 matches everywhere (covering ignores ``time``): the
+    # episode's earlier covers fire where they match, the rule elsewhere
+    late = (
+        Rule((Condition("time", 30, 100),), (Action((Setting("change_in_angle", 10),)),), -0.5),
+        *short[1:],
+    )
+    seeds = tuple(np.random.SeedSequence(17).spawn(30))
+    cfg = {t: default_engine_config(t, sim) for t in ("avoid", "track", "combined")}
+    groups = (
+        _Group("avoid", cfg["avoid"], short, (), seeds[:20], True),
+        _Group("combined", cfg["combined"], short, avoid, seeds[5:25], False),
+        _Group("track", cfg["track"], low_track, (), seeds[10:], True),
+        _Group("combined", cfg["combined"], mixed, pop, seeds[:10], True),
+        _Group("avoid", cfg["avoid"], late, (), seeds, True),
+    )
+    fast = episodes.run_groups(sim, schema, groups)
+    assert fast is not None
+    ref = _run_job_reference(sim, schema, groups)
+    assert all(same(a, b) for a, b in zip(fast, ref, strict=True))
+    assert sum(len(r.covers) for r in ref) > 10
+    # covers fired again after they were made, over matching rules of negative strength
+    assert any(int(r.cover_firings.sum()) > len(r.covers) for r in ref)
