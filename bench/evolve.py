@@ -1,4 +1,4 @@
-"""Benchmark: wall time and peak memory of the dissertation's coevolution experiment (issue 7).
+"""Benchmark: wall time and peak memory of the coevolution experiment, serial and with workers.
 
 Usage: ``.venv/bin/python bench/evolve.py [--short 30] [--full 800 | --no-full]
 [--points] [--quick] [--json]``
@@ -21,7 +21,7 @@ generations, MAX_STEP 100, the default number of problems. This script
 3. with ``--points``, measures the **cost of a generation** in process at the default
    and with one factor changed at a time — problems, master-set size, problem-space
    size M, MAX_STEP — with the robot-steps simulated, and plain simulator batches of
-   several sizes: how cost grows (docs/scaling.md has the table).
+   several sizes: how cost grows.
 
 Every figure is also given as a ratio to a reference measured in the same run: one
 plain robotsim step batch (``run_episodes`` of the hand-written reactive controller on
@@ -187,10 +187,13 @@ def cli_run(generations: int, workers: int, extra: tuple[str, ...] = ()) -> dict
             raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{text}")
         rules = {p.name: p.read_bytes() for p in sorted(out.glob("*.rule"))}
         per_gen: dict[int, float] = {}
+        robot_steps = 0
         hist = out / "history.jsonl"
         for line in hist.read_text(encoding="utf-8").splitlines():
             d = json.loads(line)
             g = int(d["generation"])
+            # every instance's generation and the merges (scripts/results/measure.py)
+            robot_steps += int(d.get("steps", 0)) + int(d.get("merge_steps", 0))
             # the instances of a step share one phase (each line carries its wall time)
             per_gen[g] = max(per_gen.get(g, 0.0), float(d.get("wall_s") or 0.0))
         return {
@@ -201,6 +204,7 @@ def cli_run(generations: int, workers: int, extra: tuple[str, ...] = ()) -> dict
             "peak_rss_mb": usage.ru_maxrss / 1024.0,  # the run's main process (Linux: KiB)
             "peak_rss_tree_mb": peak_tree,  # all its processes together (sampled)
             "history_wall_s": [round(per_gen[g], 4) for g in sorted(per_gen)],
+            "robot_steps": robot_steps,
             "rule_files": rules,
         }
 
