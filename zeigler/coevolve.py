@@ -174,6 +174,10 @@ class CoevolutionConfig:
             collaboration is what the run is for, and it is already good, so its gains
             are small and its candidates must run on all their problems to be seen
             (docs/design.md §8.5).
+        collaboration_entrants: racing learner: the collaboration's
+            ``RacingConfig.entrants`` (the species race as many as their budget pays
+            for): once it solves half of its problems, at most this many candidates
+            enter its race, each run on all its changed problems (docs/design.md §8.5).
         collaboration_accept_z: the collaboration's ``ZeiglerConfig.accept_z``: a new
             collaboration set replaces the best-so-far only when its paired re-test
             gain is this many standard errors (2: held-out success over run seeds 1–8
@@ -189,6 +193,7 @@ class CoevolutionConfig:
     fitness: Fitness = "combined"
     collaboration_scale: float = 3.0
     collaboration_budget: float = 8.0
+    collaboration_entrants: int = 24
     collaboration_accept_z: float = 2.0
 
     def __post_init__(self) -> None:
@@ -209,6 +214,9 @@ class CoevolutionConfig:
             if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
                 raise ZeiglerError(f"{name} must be > 0, not {scale!r}")
         check_accept_z("collaboration_accept_z", self.collaboration_accept_z)
+        n = self.collaboration_entrants
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ZeiglerError(f"collaboration_entrants must be a positive integer, not {n!r}")
         if not isinstance(self.reseed, bool):
             raise ZeiglerError(f"reseed must be true or false, not {self.reseed!r}")
 
@@ -588,7 +596,10 @@ class Coevolution:
         if self.config.model == "racing":  # the race's budget is scaled
             rc = self.config.racing
             episodes = max(1, round(rc.episodes * float(self.coevo.collaboration_budget)))
-            return self.config.replace(racing=dataclasses.replace(rc, episodes=episodes))
+            racing = dataclasses.replace(
+                rc, episodes=episodes, entrants=self.coevo.collaboration_entrants
+            )
+            return self.config.replace(racing=racing)
         c = self.config.replace(accept_z=float(self.coevo.collaboration_accept_z))
         if scale == 1.0:
             return c

@@ -48,11 +48,11 @@ class RacingConfig:
         proposals: candidate edits made per generation (before the race).
         episodes: episodes the race may run per generation (its budget; a candidate
             runs only on the problems where it decides otherwise than the incumbent).
-        entrants: most candidates that enter the race once the incumbent solves at least
-            half of the screening problems: gains are then rare and small, and running
-            a few of the best in the entry order on all their problems finds more of
-            them than racing many on a few; below that, gains are large and as many
-            enter as the budget pays for (docs/design.md §8).
+        entrants: None: as many candidates enter the race as the budget pays for; a
+            number: at most that many once the incumbent solves at least half of the
+            screening problems. A species learns faster without the bound; the
+            collaboration, whose gains are rare and small, with it
+            (``CoevolutionConfig.collaboration_entrants``; docs/design.md §8.5).
         stages: successive-halving stages; survivors halve after each.
         first_runs: changed problems each candidate runs on in the first stage; the
             number doubles with every stage.
@@ -78,7 +78,7 @@ class RacingConfig:
     fresh_problems: int = 60
     proposals: int = 300
     episodes: int = 2500
-    entrants: int = 24
+    entrants: int | None = None
     stages: int = 6
     first_runs: int = 8
     finalists: int = 3
@@ -91,8 +91,10 @@ class RacingConfig:
     def __post_init__(self) -> None:
         for name in ("screen_problems", "confirm_problems", "proposals", "episodes"):
             _check_int(name, getattr(self, name), 1)
-        for name in ("entrants", "stages", "first_runs", "finalists", "max_rules"):
+        for name in ("stages", "first_runs", "finalists", "max_rules"):
             _check_int(name, getattr(self, name), 1)
+        if self.entrants is not None:
+            _check_int("entrants", self.entrants, 1)
         for name in ("fresh_problems", "min_changed", "tabu_generations"):
             _check_int(name, getattr(self, name), 0)
         check_accept_z("accept_z", self.accept_z)

@@ -439,7 +439,7 @@ class Racer:
         scored.sort(key=lambda t: (-t[0], t[1]))
         ranked_c = [c for _, _, c in scored]
         k = self._entrants(ranked_c)
-        if n and pool.success.mean() >= 0.5:
+        if rc.entrants is not None and n and pool.success.mean() >= 0.5:
             k = min(k, rc.entrants)  # gains are rare and small: a few, each run thoroughly
         gen.alive = ranked_c[:k]
         for c in gen.alive:

@@ -177,7 +177,6 @@ _RACING_BOUNDS = {
     "fresh_problems": (0, MAX_PROBLEMS),
     "proposals": (1, _MAX_COUNT),
     "episodes": (1, MAX_EPISODES),
-    "entrants": (1, _MAX_COUNT),
     "stages": (1, 64),
     "first_runs": (1, MAX_PROBLEMS),
     "finalists": (1, 1_000),
@@ -186,7 +185,7 @@ _RACING_BOUNDS = {
     "tabu_generations": (0, MAX_GENERATIONS),
 }
 #: racing fields that may be null (their default is None)
-_RACING_OPTIONAL = {"start_problems": "int", "penalty": "number"}
+_RACING_OPTIONAL = {"start_problems": "int", "penalty": "number", "entrants": "int"}
 
 
 def _racing(d: Any, where: str, path: str) -> None:
@@ -237,7 +236,8 @@ def _sim(d: Any, where: str, path: str) -> None:
 def _coevolution(d: Any, where: str, path: str) -> None:
     from zeigler.coevolve import CoevolutionConfig
 
-    _fields(d, CoevolutionConfig, where, path, {"merge_problems": (1, MAX_PROBLEMS)})
+    bounds = {"merge_problems": (1, MAX_PROBLEMS), "collaboration_entrants": (1, _MAX_COUNT)}
+    _fields(d, CoevolutionConfig, where, path, bounds)
 
 
 # -- config.json ------------------------------------------------------------------------------

@@ -53,6 +53,9 @@ def test_every_instance_is_a_racer_and_the_first_merge_seeds_the_collaboration()
     assert co.provenance and all(i in co.collaboration.master for i in co.provenance)
     # the collaboration's race gets the scaled budget
     assert co.collaboration.config.racing.episodes == 8 * CONFIG.racing.episodes
+    # ... and the bound on its entrants; the species race as many as their budget pays
+    assert co.collaboration.config.racing.entrants == 24
+    assert all(z.config.racing.entrants is None for z in co.species.values())
     rep = co.step()
     assert rep.collaboration is not None and rep.collaboration.mode == "race"
     assert all(r.steps > 0 for _, r in rep.species)
