@@ -177,6 +177,7 @@ _RACING_BOUNDS = {
     "fresh_problems": (0, MAX_PROBLEMS),
     "proposals": (1, _MAX_COUNT),
     "episodes": (1, MAX_EPISODES),
+    "entrants": (1, _MAX_COUNT),
     "stages": (1, 64),
     "first_runs": (1, MAX_PROBLEMS),
     "finalists": (1, 1_000),

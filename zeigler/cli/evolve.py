@@ -14,7 +14,7 @@ import dataclasses
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
@@ -530,4 +530,20 @@ def _evolve(args: argparse.Namespace, held: ExitStack) -> int:
             f"  {COLLABORATION}: best-so-far CR {c.best_cr:.1f} "
             f"({_count(len(c.best.rules), 'rule')})\n"
         )
+    out.write(_next_steps(rd.path, r.species, co.collaboration is not None))
     return 0
+
+
+def _next_steps(path: Path, species: Sequence[Any], collaboration: bool) -> str:
+    """What the numbers mean, where the result is, and the commands a user runs next."""
+    from zeigler.species import COLLABORATION
+
+    first = species[0]
+    name, task = (COLLABORATION, "combined") if collaboration else (first.name, first.task)
+    result = Path(path) / f"{name}.rule"
+    return (
+        "CR: a rule set's mean credit on its own problems, 0..100 (100: every one solved).\n"
+        f"The evolved rules: {result} (history.jsonl, curves.png beside it).\n"
+        f"Next: zeigler show {path}\n"
+        f"      zeigler compare {path} baseline:reactive --task {task} --maps 1000\n"
+    )
