@@ -50,6 +50,8 @@ WEAK_PAIRS = tuple(
 )
 BUDGETS = (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000, 20_000_000)
 CMA = ROOT / "bench" / "results" / "cma_baselines.json"
+#: the page's picture, beside it
+BUDGETS_PNG = "results/budgets.png"
 QUICK = ("--generations", "2", "--problems", "20", "--retest", "20", "--episodes", "100")
 
 
@@ -342,19 +344,68 @@ def section_weak(runs: Mapping[str, Any], cmpd: Mapping[str, Any]) -> list[str]:
     ]
 
 
+def at_budget(cmpd: Mapping[str, Any], prefix: str, budget: int) -> list[float]:
+    """Held-out success of the runs named ``prefix…`` as they stood at ``budget``."""
+    return [
+        cmpd[k]["a"]["success_rate"]
+        for k in cmpd
+        if k.endswith(f"/at-{budget}") and k.startswith(prefix)
+    ]
+
+
+def plot_budgets(cmpd: Mapping[str, Any], res: Mapping[str, Any], path: Path) -> bool:
+    """``path``: held-out success against robot-steps, the learners of the budget table
+    (mean and range over runs), with the seed files jointly and the reactive baseline."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    series = {
+        "shipped seeds: collaboration": (lambda b: at_budget(cmpd, "main-", b), "C0", "-"),
+        "weak seeds: collaboration": (lambda b: at_budget(cmpd, "weak-pair-", b), "C1", "-"),
+        "CMA-ES: reactive thresholds": (lambda b: cma_at(b).get("reactive", []), "C2", "--"),
+        "CMA-ES: neural policy": (lambda b: cma_at(b).get("neural", []), "C3", "--"),
+    }
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for label, (values, color, style) in series.items():
+        pts = [(b, v) for b in BUDGETS if (v := values(b))]
+        if not pts:
+            continue
+        xs = [b / 1e6 for b, _ in pts]
+        ax.plot(xs, [100 * statistics.mean(v) for _, v in pts], style, color=color, label=label)
+        lo = [100 * min(v) for _, v in pts]
+        hi = [100 * max(v) for _, v in pts]
+        ax.fill_between(xs, lo, hi, color=color, alpha=0.15, linewidth=0)
+    base = res.get("baselines", {})
+    for key, label, color in (
+        ("seeds-combined", "shipped seed files jointly", "0.4"),
+        ("reactive-combined", "reactive baseline", "0.7"),
+    ):
+        if key in base:
+            ax.axhline(100 * base[key]["success_rate"], color=color, linestyle=":", label=label)
+    ax.set_xscale("log")
+    ax.set_xticks([b / 1e6 for b in BUDGETS], [f"{b / 1e6:g}" for b in BUDGETS])
+    ax.minorticks_off()
+    ax.set_xlabel("robot-steps used by the run (millions, log scale)")
+    ax.set_ylabel("held-out success, combined task (%)")
+    ax.set_title("Held-out success against robot-steps (1000 maps; lines: mean, bands: range)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return True
+
+
 def section_budgets(a: argparse.Namespace, cmpd: Mapping[str, Any]) -> list[str]:
     rows = []
     for budget in BUDGETS:
-        main = [
-            cmpd[k]["a"]["success_rate"]
-            for k in cmpd
-            if k.endswith(f"/at-{budget}") and k.startswith("main-")
-        ]
-        weak = [
-            cmpd[k]["a"]["success_rate"]
-            for k in cmpd
-            if k.endswith(f"/at-{budget}") and k.startswith("weak-pair-")
-        ]
+        main = at_budget(cmpd, "main-", budget)
+        weak = at_budget(cmpd, "weak-pair-", budget)
         cma = cma_at(budget)
 
         def cell(xs: Sequence[float]) -> str:
@@ -391,6 +442,11 @@ def section_budgets(a: argparse.Namespace, cmpd: Mapping[str, Any]) -> list[str]
                 "CMA-ES: neural policy",
             ],
             rows,
+        ),
+        *(
+            ["", f"![held-out success against robot-steps]({BUDGETS_PNG})"]
+            if (Path(a.out).parent / BUDGETS_PNG).exists()
+            else []
         ),
     ]
 
@@ -442,6 +498,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.argv[1:] if argv is None else argv
     )
     res = measure(a)
+    picture = Path(a.out).parent / BUDGETS_PNG
+    if not plot_budgets(res["compare"], res, picture):
+        picture.unlink(missing_ok=True)  # no matplotlib: no stale picture on the page
     Path(a.out).write_text(render(res, a, command.strip()))
     print(f"wrote {a.out}")
     return 0
