@@ -60,8 +60,9 @@ class InferenceStats:
         col = np.array(self.column, dtype=np.int64)
         own = np.flatnonzero(col >= 0)
         out[:, own] = self.shared[:, col[own]]
-        for i in np.flatnonzero(col < 0).tolist():
-            out[self.episode[i], i] = self.cover_count[i]
+        cover = np.flatnonzero(col < 0)
+        episode = np.array(self.episode, dtype=np.int64)
+        out[episode[cover], cover] = np.array(self.cover_count, dtype=np.int64)[cover]
         return out
 
     def set_firings(self) -> np.ndarray:
@@ -137,12 +138,11 @@ class BatchInference:
         self._r0_entry: dict[int, int] = {}
         # f_ip of the non-covering entries (entry -> column), and per covering entry its
         # count (it fires in its own episode only): see InferenceStats
-        self._column: list[int] = []
+        self._column = np.zeros(8, dtype=np.int64)
         self._n_columns = 0
-        self._cover_count: list[int] = []
+        self._cover_count = np.zeros(8, dtype=np.int64)
         for r in engine.rules:
             self._new_entry(r, "set")
-        self._column_arr = np.array(self._column, dtype=np.int64)
         self._cur_entry = np.arange(len(engine.rules), dtype=np.int64)
         self._rebuild_tables()
         self._firings = np.zeros((n_episodes, max(len(self._entries), 8)), dtype=np.int64)
@@ -163,12 +163,15 @@ class BatchInference:
         self._entries.append(rule)
         self._origin.append(origin)
         self._entry_episode.append(episode)
+        k = len(self._entries) - 1
+        if k >= self._column.size:  # room for twice as many entries
+            self._column = np.pad(self._column, (0, self._column.size))
+            self._cover_count = np.pad(self._cover_count, (0, self._cover_count.size))
         if origin == "cover":
-            self._column.append(-1)
+            self._column[k] = -1
         else:
-            self._column.append(self._n_columns)
+            self._column[k] = self._n_columns
             self._n_columns += 1
-        self._cover_count.append(0)
         self._steps.append(np.array(rows, dtype=np.int64).reshape(len(rows), -1))
         return len(self._entries) - 1
 
@@ -400,18 +403,16 @@ class BatchInference:
         if self._n_columns > self._firings.shape[1]:
             grow = max(self._n_columns, 2 * self._firings.shape[1])
             self._firings = np.pad(self._firings, ((0, 0), (0, grow - self._firings.shape[1])))
-        if len(self._column) != self._column_arr.size:
-            self._column_arr = np.array(self._column, dtype=np.int64)
         if covers:
             self._add_covers(covers)
         fired = ent >= 0
         eps = eps_all[fired]
         e = ent[fired]
-        col = self._column_arr[e]
+        col = self._column[e]
         own = col >= 0
-        self._firings[eps[own], col[own]] += 1  # one firing per episode: no repeats
-        for i in e[~own].tolist():
-            self._cover_count[i] += 1
+        # one firing per episode, and a cover belongs to one episode: no repeated index
+        self._firings[eps[own], col[own]] += 1
+        self._cover_count[e[~own]] += 1
         self._total[eps] += 1
         out[eps] = self._flat[self._offset[e]]
         if self._flat.shape[0] > len(self._entries):  # some entry is a sequence
@@ -484,8 +485,8 @@ class BatchInference:
             self._firings[:, : self._n_columns].copy(),
             self._total.copy(),
             tuple(self._entry_episode),
-            tuple(self._column),
-            tuple(self._cover_count),
+            tuple(self._column[: len(self._entries)].tolist()),
+            tuple(self._cover_count[: len(self._entries)].tolist()),
         )
 
     @property

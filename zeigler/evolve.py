@@ -31,6 +31,7 @@ from zeigler.credit import (
     rule_set_performance,
     utilization,
 )
+from zeigler.generators import generator_from_json, generator_to_json
 from zeigler.history import HistoryEntry, RuleHistory
 from zeigler.master import MasterRule, MasterRuleSet, rule_set_from_json, rule_set_to_json
 from zeigler.operators import generate_rules, rule_key
@@ -440,7 +441,6 @@ class Zeigler:
         ``fragments``: the master set as a ready :class:`~zeigler.rundir.Fragment` of
         JSON text (for :func:`zeigler.rundir.dumps`; the checkpoint of every generation).
         """
-        st = self.rng.bit_generator.state
         return {
             "format": STATE_FORMAT,
             "name": self.name,
@@ -448,13 +448,7 @@ class Zeigler:
             "seed": self._seed_fragment() if fragments else rule_set_to_json(self.seed),
             "entropy": str(self._entropy),
             "spawn_key": list(self._spawn_key),
-            "rng": {
-                "bit_generator": st["bit_generator"],
-                "state": str(st["state"]["state"]),
-                "inc": str(st["state"]["inc"]),
-                "has_uint32": int(st["has_uint32"]),
-                "uinteger": int(st["uinteger"]),
-            },
+            "rng": generator_to_json(self.rng),
             "generation": self.generation,
             "mode": self._mode,
             "master": self.master.to_json_fragment() if fragments else self.master.to_json(),
@@ -485,15 +479,7 @@ class Zeigler:
             self.task = task
             self._entropy = int(d["entropy"])
             self._spawn_key = tuple(int(k) for k in d["spawn_key"])
-            bg = np.random.PCG64()
-            r = d["rng"]
-            bg.state = {
-                "bit_generator": r["bit_generator"],
-                "state": {"state": int(r["state"]), "inc": int(r["inc"])},
-                "has_uint32": int(r["has_uint32"]),
-                "uinteger": int(r["uinteger"]),
-            }
-            self.rng = np.random.Generator(bg)
+            self.rng = generator_from_json(d["rng"])
             self.r0 = tuple(self.seed.rules)
             self.generation = int(d["generation"])
             mode = d["mode"]

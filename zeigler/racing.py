@@ -52,6 +52,7 @@ from rulelang.errors import ZeiglerError
 from zeigler.config import ZeiglerConfig
 from zeigler.credit import complexities, rule_credit, utilization
 from zeigler.edits import Edit, Insert, Rebase, Replace, apply_edit, describe_edit, ranked
+from zeigler.generators import generator_from_json, generator_to_json
 from zeigler.history import HistoryEntry, RuleHistory
 from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json, rule_to_json
 from zeigler.operators import rule_key
@@ -686,7 +687,6 @@ class Racer:
         problem numbers; the incumbent's records are replayed when the state is loaded."""
         if self._open is not None:
             raise RuntimeError(f"{self.name}: cannot save in the middle of a generation")
-        st = self.rng.bit_generator.state
         restore = self._restore_problems
         return {
             "format": STATE_FORMAT,
@@ -695,13 +695,7 @@ class Racer:
             "seed": rule_set_to_json(self.seed),
             "entropy": str(self._entropy),
             "spawn_key": list(self._spawn_key),
-            "rng": {
-                "bit_generator": st["bit_generator"],
-                "state": str(st["state"]["state"]),
-                "inc": str(st["state"]["inc"]),
-                "has_uint32": int(st["has_uint32"]),
-                "uinteger": int(st["uinteger"]),
-            },
+            "rng": generator_to_json(self.rng),
             "generation": self.generation,
             "rules": [rule_to_json(r) for r in self._rules],
             "rule_ids": list(self._ids),
@@ -735,15 +729,7 @@ class Racer:
             self.task = task
             self._entropy = int(d["entropy"])
             self._spawn_key = tuple(int(k) for k in d["spawn_key"])
-            bg = np.random.PCG64()
-            r = d["rng"]
-            bg.state = {
-                "bit_generator": r["bit_generator"],
-                "state": {"state": int(r["state"]), "inc": int(r["inc"])},
-                "has_uint32": int(r["has_uint32"]),
-                "uinteger": int(r["uinteger"]),
-            }
-            self.rng = np.random.Generator(bg)
+            self.rng = generator_from_json(d["rng"])
             self.generation = int(d["generation"])
             self._rules = tuple(rule_from_json(x) for x in d["rules"])
             self._ids = tuple(int(i) for i in d["rule_ids"])

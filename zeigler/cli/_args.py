@@ -13,7 +13,14 @@ from rulelang.errors import clip
 if TYPE_CHECKING:
     from rich.console import Console
 
-__all__ = ["PIPE_WIDTH", "non_negative", "output_console", "positive", "whole_number"]
+__all__ = [
+    "PIPE_WIDTH",
+    "add_held_out_arguments",
+    "non_negative",
+    "output_console",
+    "positive",
+    "whole_number",
+]
 
 #: Columns of a table written to a pipe or a file: wide lines, no wrapping or cut columns.
 PIPE_WIDTH = 200
@@ -50,3 +57,19 @@ def whole_number(minimum: int, maximum: int | None = None) -> Callable[[str], in
 
 positive = whole_number(1)
 non_negative = whole_number(0)
+
+
+def add_held_out_arguments(
+    parser: argparse.ArgumentParser, *, task_help: str, default_maps: int, default_seed: int
+) -> None:
+    """``--task``, ``--maps`` and ``--seed``: which held-out maps a command runs on."""
+    parser.add_argument("--task", choices=["avoid", "track", "combined"], help=task_help)
+    parser.add_argument(
+        "--maps",
+        type=positive,
+        default=default_maps,
+        help=f"held-out maps (default {default_maps})",
+    )
+    parser.add_argument(
+        "--seed", type=non_negative, default=default_seed, help="seed of the held-out maps"
+    )

@@ -15,7 +15,7 @@ import json
 from typing import Any
 
 from rulelang.errors import ZeiglerError
-from zeigler.cli._args import non_negative, positive
+from zeigler.cli._args import add_held_out_arguments
 
 HELP = "run two rule sets (or one and a baseline) on the same held-out maps and test the difference"
 
@@ -27,19 +27,11 @@ _BASELINE = "baseline:"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("a", metavar="A", help="rule file, run directory, F1+F2, or baseline:NAME")
     parser.add_argument("b", metavar="B", help="the same, for the other side")
-    parser.add_argument(
-        "--task",
-        choices=["avoid", "track", "combined"],
-        help="the task (default: A's `task` header; a collaboration: combined)",
-    )
-    parser.add_argument(
-        "--maps",
-        type=positive,
-        default=DEFAULT_MAPS,
-        help=f"held-out maps (default {DEFAULT_MAPS})",
-    )
-    parser.add_argument(
-        "--seed", type=non_negative, default=DEFAULT_SEED, help="seed of the held-out maps"
+    add_held_out_arguments(
+        parser,
+        task_help="the task (default: A's `task` header; a collaboration: combined)",
+        default_maps=DEFAULT_MAPS,
+        default_seed=DEFAULT_SEED,
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 

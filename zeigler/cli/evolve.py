@@ -239,19 +239,12 @@ def _new_run(args: argparse.Namespace) -> _Run:
     return _Run(RunDirectory(out), species, zcfg, coevo, seed, generations, sim, False)
 
 
-def _resumed_run(args: argparse.Namespace, held: ExitStack) -> _Run:
-    from zeigler.coevolve import CoevolutionConfig
-    from zeigler.config import ZeiglerConfig
-    from zeigler.robot_schema import robot_schema
+def checked_config(rd: Any) -> dict[str, Any]:
+    """The run directory's ``config.json``, its version and every field checked
+    (``zeigler.runcheck``) before anything is made from it."""
     from zeigler.runcheck import check_config
-    from zeigler.rundir import RunDirectory
-    from zeigler.species import load_species, parse_species
 
-    if args.out is not None:
-        raise ZeiglerError("--out and --resume cannot be used together")
-    rd = RunDirectory.open(args.resume, writer="zeigler evolve --resume")  # the one writer
-    held.callback(rd.close)
-    cfg = rd.config
+    cfg: dict[str, Any] = rd.config
     where = str(rd.run_file)
     if cfg.get("version") != CONFIG_VERSION:
         raise ZeiglerError(
@@ -259,6 +252,22 @@ def _resumed_run(args: argparse.Namespace, held: ExitStack) -> _Run:
             f"expected {CONFIG_VERSION!r})"
         )
     check_config(cfg, where)
+    return cfg
+
+
+def _resumed_run(args: argparse.Namespace, held: ExitStack) -> _Run:
+    from zeigler.coevolve import CoevolutionConfig
+    from zeigler.config import ZeiglerConfig
+    from zeigler.robot_schema import robot_schema
+    from zeigler.rundir import RunDirectory
+    from zeigler.species import load_species, parse_species
+
+    if args.out is not None:
+        raise ZeiglerError("--out and --resume cannot be used together")
+    rd = RunDirectory.open(args.resume, writer="zeigler evolve --resume")  # the one writer
+    held.callback(rd.close)
+    cfg = checked_config(rd)
+    where = str(rd.run_file)
     schema = robot_schema()
     try:
         stored = tuple(parse_species(s["text"], s["file"], schema) for s in cfg["species"])

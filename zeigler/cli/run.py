@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rulelang.errors import ZeiglerError
-from zeigler.cli._args import non_negative, output_console, positive
+from zeigler.cli._args import add_held_out_arguments, output_console
 from zeigler.heldout import (
     MERGE_FITNESS_MAPS,
     load_rule_files,
@@ -47,19 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "rules", nargs="*", metavar="RULES", help="rule files (several: run as a collaboration)"
     )
-    parser.add_argument(
-        "--task",
-        choices=["avoid", "track", "combined"],
-        help="the task (default: the file's `task` header; several files: combined)",
-    )
-    parser.add_argument(
-        "--maps",
-        type=positive,
-        default=DEFAULT_MAPS,
-        help=f"held-out maps (default {DEFAULT_MAPS})",
-    )
-    parser.add_argument(
-        "--seed", type=non_negative, default=DEFAULT_SEED, help="seed of the held-out maps"
+    add_held_out_arguments(
+        parser,
+        task_help="the task (default: the file's `task` header; several files: combined)",
+        default_maps=DEFAULT_MAPS,
+        default_seed=DEFAULT_SEED,
     )
     parser.add_argument(
         "--density", type=float, help="obstacle density (default: the simulator's calibrated one)"

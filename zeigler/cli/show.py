@@ -90,20 +90,14 @@ def _highlight(text: str) -> Any:
 def _checked(rd: Any) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """The run's configuration and checkpoint (None before the first generation), both
     checked as ``zeigler evolve --resume`` checks them (zeigler.runcheck)."""
-    from zeigler.cli.evolve import CHECKPOINT_VERSION, CONFIG_VERSION, _sim_from_json
+    from zeigler.cli.evolve import CHECKPOINT_VERSION, _sim_from_json, checked_config
     from zeigler.config import ZeiglerConfig
     from zeigler.robot_schema import robot_schema
-    from zeigler.runcheck import RunFacts, check_checkpoint, check_config
+    from zeigler.runcheck import RunFacts, check_checkpoint
     from zeigler.species import parse_species
 
-    cfg = rd.config
+    cfg = checked_config(rd)
     where = str(rd.run_file)
-    if cfg.get("version") != CONFIG_VERSION:
-        raise ZeiglerError(
-            f"{where}: run made by another version ({cfg.get('version')!r}, "
-            f"expected {CONFIG_VERSION!r})"
-        )
-    check_config(cfg, where)
     if not rd.has_checkpoint():
         return cfg, None
     ck = rd.read_checkpoint()
