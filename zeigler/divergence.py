@@ -30,12 +30,32 @@ from rulelang.ast import Rule
 from rulelang.schema import Schema
 from zeigler.edits import Delete, Edit, Insert, InsertGroup, Move, Rebase, Replace, apply_edit
 
-__all__ = ["NO_MATCH", "DecisionTable", "effective_action", "reference_changed"]
+__all__ = [
+    "NO_MATCH",
+    "DecisionTable",
+    "compact_states",
+    "effective_action",
+    "reference_changed",
+]
 
 #: The decision code of a state no rule matches.
 NO_MATCH = -1
 #: States matched against all rules at once, at most this many at a time (memory bound).
 _CHUNK = 16384
+#: Rule positions and decision codes: a table holds four of these per recorded state.
+_INDEX = np.int32
+
+
+def compact_states(states: np.ndarray) -> np.ndarray:
+    """``states`` as int16 when every reading fits (the robot's do: at most 220), else
+    unchanged: a pool holds hundreds of thousands of recorded states, so this halves
+    the largest arrays a run keeps. Lossless, so no decision changes."""
+    if states.dtype == np.int16 or states.dtype.kind not in "iu" or states.size == 0:
+        return states
+    info = np.iinfo(np.int16)
+    if int(states.min()) >= info.min and int(states.max()) <= info.max:
+        return states.astype(np.int16)
+    return states
 
 
 def effective_action(rule: Rule, action_names: Sequence[str]) -> tuple[int, ...] | None:
@@ -67,11 +87,12 @@ class DecisionTable:
         self.schema = schema
         self.n_states = int(states.shape[0])
         self._col = {s: k for k, s in enumerate(schema.sensor_names)}
+        states = compact_states(states)
         self._cols = [np.ascontiguousarray(states[:, k]) for k in range(states.shape[1])]
         self._codes: dict[tuple[int, ...], int] = {}
         acts = [effective_action(r, schema.action_names) for r in self.rules]
         self.exact = exact and all(a is not None for a in acts)
-        self.rule_code = np.array([self._code_of(a) for a in acts], dtype=np.int64)
+        self.rule_code = np.array([self._code_of(a) for a in acts], dtype=_INDEX)
         self.first, self.second = self._first_two()
         self._derive()
 
@@ -79,7 +100,7 @@ class DecisionTable:
         """The decision codes and the states grouped by their first matching rule."""
         self.n_states = int(self.first.size)
         self.code = self._decision(self.first)
-        order = np.argsort(self.first, kind="stable")
+        order = np.argsort(self.first, kind="stable").astype(_INDEX)
         self._by_first = order
         self._bounds = np.searchsorted(self.first[order], np.arange(-1, len(self.rules) + 1))
 
@@ -110,6 +131,10 @@ class DecisionTable:
             code = self._codes[action] = len(self._codes)
         return code
 
+    def state(self, k: int) -> np.ndarray:
+        """The ``k``-th state's readings, in the schema's sensor order."""
+        return np.array([int(c[k]) for c in self._cols], dtype=np.int64)
+
     def match(self, rule: Rule) -> np.ndarray:
         """(S,) bool: the states ``rule`` matches."""
         m = np.ones(self.n_states, dtype=bool)
@@ -125,8 +150,8 @@ class DecisionTable:
     def _first_two(self) -> tuple[np.ndarray, np.ndarray]:
         """Per state, the first and the second matching rule position (-1: none)."""
         s, n = self.n_states, len(self.rules)
-        first = np.full(s, -1, dtype=np.int64)
-        second = np.full(s, -1, dtype=np.int64)
+        first = np.full(s, -1, dtype=_INDEX)
+        second = np.full(s, -1, dtype=_INDEX)
         if n == 0 or s == 0:
             return first, second
         for lo in range(0, s, _CHUNK):
@@ -155,7 +180,7 @@ class DecisionTable:
         return m
 
     def _decision(self, pos: np.ndarray) -> np.ndarray:
-        codes = np.append(self.rule_code, NO_MATCH)  # index -1 -> no match
+        codes = np.append(self.rule_code, _INDEX(NO_MATCH))  # index -1 -> no match
         return codes[pos]
 
     def _at_first(self, i: int) -> np.ndarray:
@@ -247,7 +272,7 @@ class DecisionTable:
         acts = [effective_action(r, self.schema.action_names) for r in other.rules]
         if any(a is None for a in acts):
             return np.ones(self.n_states, dtype=bool)
-        other.rule_code = np.array([other._code_of(a) for a in acts], dtype=np.int64)
+        other.rule_code = np.array([other._code_of(a) for a in acts], dtype=_INDEX)
         first, _ = other._first_two()
         return other._decision(first) != self.code
 

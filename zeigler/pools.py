@@ -18,7 +18,7 @@ import numpy as np
 
 from rulelang.ast import Rule
 from rulelang.schema import Schema
-from zeigler.divergence import DecisionTable
+from zeigler.divergence import DecisionTable, compact_states
 from zeigler.edits import Edit
 from zeigler.task import Evaluation
 
@@ -44,7 +44,7 @@ def records_of(
         raise ValueError("the evaluation was not recorded (EvalRequest(record=True))")
     success = ev.success if ev.success is not None else ev.payoff >= 1.0
     return [
-        Record(int(p), s, float(c), bool(ok), st)
+        Record(int(p), s, float(c), bool(ok), compact_states(st))
         for p, s, c, ok, st in zip(problems, seeds, ev.credit, success, ev.states, strict=True)
     ]
 
@@ -66,19 +66,19 @@ class ProblemPool:
             self._layout()
 
     def _layout(self) -> None:
-        """Which problem and step each recorded state is."""
+        """Which problem and step each recorded state is (the states themselves are the
+        records' and, column by column, the table's: no third copy)."""
         lengths = np.array([len(r.states) for r in self._records], dtype=np.int64)
         self.lengths = lengths
-        self.problem_of_state = np.repeat(np.arange(len(self._records)), lengths)
+        self.problem_of_state = np.repeat(np.arange(len(self._records), dtype=np.int32), lengths)
         starts = np.cumsum(lengths) - lengths
-        self.step_of_state = np.arange(int(lengths.sum()), dtype=np.int64) - np.repeat(
-            starts, lengths
-        )
-        n_sensors = self._table.schema.sensor_names if self._table is not None else ()
-        parts = [r.states for r in self._records]
-        self.states = (
-            np.concatenate(parts) if parts else np.zeros((0, len(n_sensors)), dtype=np.int32)
-        )
+        self.step_of_state = (
+            np.arange(int(lengths.sum()), dtype=np.int64) - np.repeat(starts, lengths)
+        ).astype(np.int32)
+
+    def state(self, k: int) -> np.ndarray:
+        """Recorded state ``k`` of the index (columns in the schema's sensor order)."""
+        return self.table.state(k)
 
     def __len__(self) -> int:
         return len(self._records)

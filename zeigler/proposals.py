@@ -102,12 +102,12 @@ class _Trace:
         order = np.argsort(t.first[self.failed_states], kind="stable")
         self._by_rule = self.failed_states[order]
         self._bounds = np.searchsorted(t.first[self._by_rule], np.arange(n + 1))
-        self.states = pool.states
+        self.pool = pool
         self.names = ctx.schema.sensor_names
         self.problem_of_state = pool.problem_of_state
 
     def state(self, k: int) -> dict[str, int]:
-        return dict(zip(self.names, (int(v) for v in self.states[k]), strict=True))
+        return dict(zip(self.names, (int(v) for v in self.pool.state(k)), strict=True))
 
     def failure_state_of(self, rule: int, rng: np.random.Generator) -> int | None:
         """A state where ``rule`` decided in a failed problem."""

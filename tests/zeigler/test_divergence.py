@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from rulelang.ast import Action, Condition, Rule, Setting
 from rulelang.schema import Schema
 from rulelang.strategies import conditions, schemas, sensor_states
-from zeigler.divergence import DecisionTable, effective_action, reference_changed
+from zeigler.divergence import DecisionTable, compact_states, effective_action, reference_changed
 from zeigler.edits import (
     Delete,
     Edit,
@@ -70,6 +70,28 @@ def test_table_agrees_with_the_reference(
     x = np.array([[s[n] for n in schema.sensor_names] for s in states], dtype=np.int32)
     table = DecisionTable(rules, x, schema)
     assert table.changed(edit).tolist() == reference_changed(rules, edit, states, schema).tolist()
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.lists(st.integers(-(2**20), 2**20), min_size=3, max_size=3), max_size=20))
+def test_compact_states_keep_every_reading(rows: list[list[int]]) -> None:
+    x = np.array(rows, dtype=np.int32).reshape(-1, 3)
+    y = compact_states(x)
+    assert np.array_equal(x, y)
+    fits = x.size == 0 or (x.min() >= -(2**15) and x.max() < 2**15)
+    assert y.dtype == (np.int16 if fits and x.size else x.dtype)
+
+
+@settings(max_examples=50, deadline=None)
+@given(cases())
+def test_table_state_is_the_recorded_row(
+    case: tuple[Schema, tuple[Rule, ...], Edit, list[dict[str, int]]],
+) -> None:
+    schema, rules, _, states = case
+    x = np.array([[s[n] for n in schema.sensor_names] for s in states], dtype=np.int32)
+    table = DecisionTable(rules, x, schema)
+    for k in range(len(states)):
+        assert table.state(k).tolist() == x[k].tolist()
 
 
 def test_a_sequence_rule_makes_every_state_count_as_changed() -> None:
