@@ -44,6 +44,7 @@ NO_MATCH = -1
 _CHUNK = 16384
 #: Rule positions and decision codes: a table holds four of these per recorded state.
 _INDEX = np.int32
+_INT16_MIN, _INT16_MAX = int(np.iinfo(np.int16).min), int(np.iinfo(np.int16).max)
 
 
 def compact_states(states: np.ndarray) -> np.ndarray:
@@ -52,8 +53,7 @@ def compact_states(states: np.ndarray) -> np.ndarray:
     the largest arrays a run keeps. Lossless, so no decision changes."""
     if states.dtype == np.int16 or states.dtype.kind not in "iu" or states.size == 0:
         return states
-    info = np.iinfo(np.int16)
-    if int(states.min()) >= info.min and int(states.max()) <= info.max:
+    if int(states.min()) >= _INT16_MIN and int(states.max()) <= _INT16_MAX:
         return states.astype(np.int16)
     return states
 

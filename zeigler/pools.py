@@ -11,6 +11,7 @@ candidate is accepted, its runs on those problems become the pool's records
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -44,16 +45,22 @@ def records_of(
         raise ValueError("the evaluation was not recorded (EvalRequest(record=True))")
     success = ev.success if ev.success is not None else ev.payoff >= 1.0
     return [
-        Record(int(p), s, float(c), bool(ok), compact_states(st))
+        Record(int(p), s, float(c), bool(ok), st)
         for p, s, c, ok, st in zip(problems, seeds, ev.credit, success, ev.states, strict=True)
     ]
+
+
+def _compact(records: Sequence[Record]) -> list[Record]:
+    """The records with their states as :func:`compact_states` keeps them: a pool holds
+    its records for many generations, most other records live for one race."""
+    return [dataclasses.replace(r, states=compact_states(r.states)) for r in records]
 
 
 class ProblemPool:
     """An ordered collection of :class:`Record` (oldest first), indexed for what-ifs."""
 
     def __init__(self, records: Sequence[Record] = ()) -> None:
-        self._records: list[Record] = list(records)
+        self._records: list[Record] = _compact(records)
         self._table: DecisionTable | None = None
         self._sync()
 
@@ -97,6 +104,7 @@ class ProblemPool:
 
     def extend(self, records: Sequence[Record]) -> None:
         """Add problems at the young end (an index is kept up to date)."""
+        records = _compact(records)
         self._records.extend(records)
         if self._table is not None and records:
             self._table.append(np.concatenate([r.states for r in records]))
@@ -120,7 +128,7 @@ class ProblemPool:
 
     def update(self, positions: Sequence[int], records: Sequence[Record]) -> None:
         """The new incumbent's records of the problems at ``positions``."""
-        for k, rec in zip(positions, records, strict=True):
+        for k, rec in zip(positions, _compact(records), strict=True):
             if self._records[k].problem != rec.problem:
                 raise ValueError("a record replaces another problem's")
             self._records[k] = rec
