@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import IO, Any, Protocol
 
-from zeigler.coevolve import CoevolutionReport
+from zeigler.coevolve.reports import CoevolutionReport
 from zeigler.report import GenerationReport
 from zeigler.species import COLLABORATION
 

@@ -235,7 +235,7 @@ def _sim(d: Any, where: str, path: str) -> None:
 
 
 def _coevolution(d: Any, where: str, path: str) -> None:
-    from zeigler.coevolve import CoevolutionConfig
+    from zeigler.coevolve.config import CoevolutionConfig
 
     bounds = {"merge_problems": (1, MAX_PROBLEMS), "collaboration_entrants": (1, _MAX_COUNT)}
     _fields(d, CoevolutionConfig, where, path, bounds)
@@ -332,8 +332,6 @@ def check_checkpoint(ck: Any, run: RunFacts, where: str) -> None:
     Raises:
         ZeiglerError: naming ``where`` and the field.
     """
-    from zeigler.species import COLLABORATION
-
     d = _obj(
         ck,
         where,
@@ -351,6 +349,18 @@ def check_checkpoint(ck: Any, run: RunFacts, where: str) -> None:
         ("generation", "species", "collaboration", "provenance", "last_merge"),
     )
     g = _int(co["generation"], where, "coevolution.generation", 0, planned)
+    _learner_states(co, g, run, where)
+    _provenance(co["provenance"], set(run.species), where)
+    if co["last_merge"] is not None:
+        _last_merge(co["last_merge"], where)
+    _history_lines(d["history_lines"], g, run, where)
+
+
+def _learner_states(co: dict[str, Any], g: int, run: RunFacts, where: str) -> None:
+    """Every species' saved state at generation ``g``, and the collaboration's, one behind
+    or level."""
+    from zeigler.species import COLLABORATION
+
     saved = _obj(co["species"], where, "coevolution.species", run.species)
     for name in run.species:
         check_species_state(
@@ -367,24 +377,28 @@ def check_checkpoint(ck: Any, run: RunFacts, where: str) -> None:
             ),
         )
     collab = co["collaboration"]
-    if collab is not None:
-        if len(run.species) < 2 or g == 0:
-            _fail(where, "coevolution.collaboration", "a collaboration the run cannot have")
-        check_species_state(
-            collab,
-            StateContext(
-                where,
-                "coevolution.collaboration",
-                COLLABORATION,
-                (g - 1, g),
-                run.seed,
-                None,
-                None,
-                run.schema,
-            ),
-        )
-    known = set(run.species)
-    for k, item in enumerate(_list(co["provenance"], where, "coevolution.provenance")):
+    if collab is None:
+        return
+    if len(run.species) < 2 or g == 0:
+        _fail(where, "coevolution.collaboration", "a collaboration the run cannot have")
+    check_species_state(
+        collab,
+        StateContext(
+            where,
+            "coevolution.collaboration",
+            COLLABORATION,
+            (g - 1, g),
+            run.seed,
+            None,
+            None,
+            run.schema,
+        ),
+    )
+
+
+def _provenance(v: Any, known: set[str], where: str) -> None:
+    """``[rule id, [[species, rule id], ...]]`` pairs naming the run's species."""
+    for k, item in enumerate(_list(v, where, "coevolution.provenance")):
         at = f"coevolution.provenance[{k}]"
         pair = _list(item, where, at, most=2)
         if len(pair) != 2:
@@ -395,28 +409,31 @@ def check_checkpoint(ck: Any, run: RunFacts, where: str) -> None:
             if len(s) != 2 or s[0] not in known:
                 _fail(where, f"{at}[1][{j}]", "expected [a species of the run, rule id]")
             _int(s[1], where, f"{at}[1][{j}][1]", -1)
-    if co["last_merge"] is not None:
-        _obj(
-            co["last_merge"],
-            where,
-            "coevolution.last_merge",
-            ("rules", "states", "silent", "kinds", "injected"),
-            ("steps",),
-        )
-        for key in ("rules", "states", "silent", "injected"):
-            _int(co["last_merge"][key], where, f"coevolution.last_merge.{key}")
-        if "steps" in co["last_merge"]:
-            _int(co["last_merge"]["steps"], where, "coevolution.last_merge.steps", 0, 2**62)
-        for j, kind in enumerate(
-            _list(co["last_merge"]["kinds"], where, "coevolution.last_merge.kinds", 100)
-        ):
-            pair = _list(kind, where, f"coevolution.last_merge.kinds[{j}]", most=2)
-            if len(pair) != 2:
-                _fail(where, f"coevolution.last_merge.kinds[{j}]", "expected [kind, count]")
-            _str(pair[0], where, f"coevolution.last_merge.kinds[{j}][0]")
-            _int(pair[1], where, f"coevolution.last_merge.kinds[{j}][1]")
-    names = known | ({COLLABORATION} if len(run.species) > 1 else set())
-    lines = _list(d["history_lines"], where, "history_lines", most=(len(names) + 1) * (g + 1))
+
+
+def _last_merge(v: Any, where: str) -> None:
+    """The saved :class:`zeigler.coevolve.reports.MergeReport`."""
+    at = "coevolution.last_merge"
+    m = _obj(v, where, at, ("rules", "states", "silent", "kinds", "injected"), ("steps",))
+    for key in ("rules", "states", "silent", "injected"):
+        _int(m[key], where, f"{at}.{key}")
+    if "steps" in m:
+        _int(m["steps"], where, f"{at}.steps", 0, 2**62)
+    for j, kind in enumerate(_list(m["kinds"], where, f"{at}.kinds", 100)):
+        pair = _list(kind, where, f"{at}.kinds[{j}]", most=2)
+        if len(pair) != 2:
+            _fail(where, f"{at}.kinds[{j}]", "expected [kind, count]")
+        _str(pair[0], where, f"{at}.kinds[{j}][0]")
+        _int(pair[1], where, f"{at}.kinds[{j}][1]")
+
+
+def _history_lines(v: Any, g: int, run: RunFacts, where: str) -> None:
+    """At most a line per instance and generation, in generation order, of the run's
+    instances."""
+    from zeigler.species import COLLABORATION
+
+    names = set(run.species) | ({COLLABORATION} if len(run.species) > 1 else set())
+    lines = _list(v, where, "history_lines", most=(len(names) + 1) * (g + 1))
     last = 0
     for k, line in enumerate(lines):
         at = f"history_lines[{k}]"
