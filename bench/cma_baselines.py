@@ -69,8 +69,8 @@ from robotsim.batch import run_episodes
 from robotsim.config import SimConfig
 from robotsim.controllers import BatchController, GroupedController, ReactiveController
 from robotsim.streams import EpisodeStreams
-from zeigler.cli.run import wilson_interval
 from zeigler.coevolve import held_out_seeds
+from zeigler.heldout import wilson_interval
 
 TASK = "combined"
 #: Spawn key of this benchmark's seeds (zeigler uses 0, 1, 2 and 9).

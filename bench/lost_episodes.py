@@ -40,9 +40,9 @@ def controller(files: list[str], baseline: str | None, sim: SimConfig) -> Any:
     """The controller ``zeigler run FILES --task combined`` (or ``--baseline``) uses."""
     if baseline == "reactive":
         return ReactiveController(sim)
-    from zeigler.cli.run import load_rule_files, merge_fitness
     from zeigler.coevolve import JointController
     from zeigler.controller import RuleController
+    from zeigler.heldout import load_rule_files, merge_fitness
     from zeigler.merge import Representative
     from zeigler.robot_schema import robot_schema
     from zeigler.robot_task import default_engine_config

@@ -1,7 +1,9 @@
 """Held-out evaluation: controllers from rule files or baselines on maps no run trains on,
-with the statistics a comparison needs (docs/usage.md, "zeigler run", "zeigler compare").
+with the statistics a comparison needs (docs/design.md §7; docs/usage.md, "zeigler run",
+"zeigler compare").
 
-Maps come from :func:`zeigler.coevolve.held_out_seeds`. One rule file runs through the
+Maps come from :func:`zeigler.coevolve.seeds.held_out_seeds`, run in chunks of at most
+:data:`MAP_CHUNK` (:class:`Tally` sums them up). One rule file runs through the
 inference engine with R0 = the file itself; several run together as a collaboration
 (merged as ``zeigler evolve`` merges its species, the fitter file deciding
 contradictions, its fitness measured on :data:`MERGE_FITNESS_MAPS` other combined maps).
@@ -12,7 +14,7 @@ exact McNemar test (a two-sided binomial test on those discordant maps).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,16 +26,20 @@ from rulelang.errors import ZeiglerError
 
 __all__ = [
     "BASELINES",
+    "MAP_CHUNK",
     "MERGE_FITNESS_MAPS",
     "Comparison",
     "HeldOut",
+    "Tally",
     "compare",
     "controller_for",
+    "held_out_chunks",
     "load_rule_files",
     "mcnemar_exact",
     "merge_fitness",
     "resolve_rule_path",
     "run_held_out",
+    "run_maps",
     "wilson_interval",
 ]
 
@@ -41,6 +47,8 @@ __all__ = [
 MERGE_FITNESS_MAPS = 50
 #: The simulator's baseline controllers, by name.
 BASELINES = ("reactive", "random")
+#: Held-out maps run at once: a run holds one chunk's episodes, however many maps it has.
+MAP_CHUNK = 500
 
 
 #: An interval end this close to 0 or 1 is rounding error of the formula, not information.
@@ -121,17 +129,135 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
 
 def merge_fitness(rule_sets: Sequence[RuleSet], sim: Any, seed: int) -> list[float]:
     """Each rule set's fitness in a merge, as ``zeigler evolve`` measures its
-    representatives (:func:`zeigler.coevolve.alone_fitness` on the combined task).
+    representatives (:func:`zeigler.coevolve.collect.alone_fitness` on the combined task).
 
-    The maps are ``SeedSequence(seed, spawn_key=(MERGE_KEY, 0))``'s children: merge
+    The maps are the merge problems of generation 0 (:func:`zeigler.coevolve.seeds.merge_seeds`):
     problems no run uses (its merges are those of generations 1 and on) and apart from
     the held-out maps, so the choice of who decides is not made on the maps scored.
     """
-    from zeigler.coevolve import MERGE_KEY, alone_fitness
+    from zeigler.coevolve.collect import alone_fitness
+    from zeigler.coevolve.seeds import merge_seeds
     from zeigler.robot_task import RobotTask
 
-    seeds = np.random.SeedSequence(seed, spawn_key=(MERGE_KEY, 0)).spawn(MERGE_FITNESS_MAPS)
+    seeds = merge_seeds(seed, 0, MERGE_FITNESS_MAPS)
     return alone_fitness(RobotTask("combined", sim), [rs.rules for rs in rule_sets], seeds)
+
+
+def held_out_chunks(
+    seed: int, n: int, chunk: int = MAP_CHUNK
+) -> Iterator[list[np.random.SeedSequence]]:
+    """``held_out_seeds(seed, n)`` in lists of at most ``chunk``, made as they are needed.
+
+    Child ``i`` of a ``SeedSequence`` is ``SeedSequence(entropy, spawn_key=(*key, i))``
+    (numpy's ``spawn``), so map ``i`` is the same whether ``n`` maps are made at once
+    or chunk by chunk.
+    """
+    from zeigler.coevolve.seeds import held_out_seeds
+
+    first = held_out_seeds(seed, 1)[0]
+    key = tuple(first.spawn_key[:-1])
+    for a in range(0, n, chunk):
+        yield [
+            np.random.SeedSequence(first.entropy, spawn_key=(*key, i), pool_size=first.pool_size)
+            for i in range(a, min(n, a + chunk))
+        ]
+
+
+class Tally:
+    """Successes, payoff and failures of held-out episodes, chunk by chunk; with
+    ``per_map``, each map's outcome too."""
+
+    def __init__(self, *, per_map: bool = False) -> None:
+        self.n = 0
+        self.wins = 0
+        self.failures: dict[int, int] = {}
+        self.per_map = per_map
+        self._success: list[np.ndarray] = []  # per_map: each chunk's arrays
+        self._payoff: list[np.ndarray] = []
+        self._failure: list[np.ndarray] = []
+        self._payoffs: list[float] = []  # one sum per chunk
+        self._one = 0.0  # the mean of the last chunk
+
+    def add(self, res: Any) -> None:
+        """One chunk's episode results (``success``, ``payoff``, ``failure`` arrays)."""
+        self.n += int(res.success.size)
+        self.wins += int(np.sum(res.success))
+        codes, counts = np.unique(res.failure, return_counts=True)
+        for c, m in zip(codes.tolist(), counts.tolist(), strict=True):
+            self.failures[int(c)] = self.failures.get(int(c), 0) + int(m)
+        self._payoffs.append(float(np.sum(res.payoff)))
+        self._one = float(np.mean(res.payoff)) if res.payoff.size else 0.0
+        if self.per_map:
+            self._success.append(np.asarray(res.success, dtype=bool))
+            self._payoff.append(np.asarray(res.payoff, dtype=np.float64))
+            self._failure.append(np.asarray(res.failure))
+
+    @property
+    def rate(self) -> float:
+        return self.wins / self.n if self.n else 0.0
+
+    def interval(self) -> tuple[float, float]:
+        """The success rate's 95% Wilson interval."""
+        return wilson_interval(self.wins, self.n)
+
+    def mean_payoff(self) -> float:
+        """The mean payoff (one chunk: numpy's mean of it, as without chunks)."""
+        if not self.n:
+            return 0.0
+        if len(self._payoffs) == 1:
+            return self._one
+        return math.fsum(self._payoffs) / self.n
+
+    def failure_counts(self) -> dict[str, int]:
+        """Episodes by failure (``robotsim.tasks.Failure`` names, lower case), every one listed."""
+        from robotsim.tasks import Failure
+
+        return {
+            f.name.lower(): self.failures.get(int(f), 0) for f in Failure if f is not Failure.NONE
+        }
+
+    @property
+    def success_by_map(self) -> np.ndarray:
+        """With ``per_map``: each map's success, in map order."""
+        return np.concatenate(self._success) if self._success else np.zeros(0, dtype=bool)
+
+    @property
+    def payoff_by_map(self) -> np.ndarray:
+        """With ``per_map``: each map's payoff, in map order."""
+        return np.concatenate(self._payoff) if self._payoff else np.zeros(0)
+
+    @property
+    def failure_by_map(self) -> np.ndarray:
+        """With ``per_map``: each map's ``robotsim.tasks.Failure`` code, in map order."""
+        return np.concatenate(self._failure) if self._failure else np.zeros(0, dtype=np.int8)
+
+
+def run_maps(
+    task: str,
+    controller: Any,
+    seed: int,
+    maps: int,
+    sim: Any,
+    *,
+    chunk: int = MAP_CHUNK,
+    per_map: bool = False,
+    record_first: bool = False,
+    on_chunk: Callable[[int, Any, Tally], None] | None = None,
+) -> Tally:
+    """Run ``controller`` on ``maps`` held-out maps of ``seed``, ``chunk`` at a time.
+
+    ``on_chunk(k, result, tally)`` sees each chunk's episodes as they end; with
+    ``record_first`` the first chunk's are recorded (to draw them).
+    """
+    from robotsim import batch
+
+    tally = Tally(per_map=per_map)
+    for k, seeds in enumerate(held_out_chunks(seed, maps, chunk)):
+        res = batch.run_episodes(task, controller, seeds, sim, record=record_first and k == 0)
+        tally.add(res)
+        if on_chunk is not None:
+            on_chunk(k, res, tally)
+    return tally
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,7 +294,7 @@ def controller_for(
     """The controller, its label and (several files) each file's merge fitness."""
     from robotsim.config import obs_names
     from robotsim.controllers import RandomController, ReactiveController
-    from zeigler.coevolve import JointController
+    from zeigler.coevolve.joint import JointController
     from zeigler.merge import Representative
     from zeigler.robot_schema import robot_schema
     from zeigler.robot_task import default_engine_config
@@ -207,18 +333,15 @@ def run_held_out(
     sim: Any,
 ) -> HeldOut:
     """Run the rule files (or a baseline) on ``maps`` held-out maps of ``seed``."""
-    from robotsim.batch import run_episodes
-    from zeigler.coevolve import held_out_seeds
-
     controller, label, merge = controller_for(files, baseline, task, sim, seed)
-    res = run_episodes(task, controller, held_out_seeds(seed, maps), sim)
+    tally = run_maps(task, controller, seed, maps, sim, per_map=True)
     return HeldOut(
         label,
         task,
         seed,
-        np.asarray(res.success, dtype=bool),
-        np.asarray(res.payoff, dtype=np.float64),
-        np.asarray(res.failure),
+        tally.success_by_map,
+        tally.payoff_by_map,
+        tally.failure_by_map,
         merge,
     )
 

@@ -12,7 +12,7 @@ import pytest
 
 from rulelang.errors import ErrorList, RuleSemanticError, SourceError
 from zeigler.cli import main
-from zeigler.cli.run import wilson_interval
+from zeigler.heldout import wilson_interval
 from zeigler.robot_schema import robot_schema
 from zeigler.species import parse_species
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from zeigler.cli import main
-from zeigler.cli.run import wilson_interval
+from zeigler.heldout import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[2]
 SEEDS = [str(ROOT / "rules" / "avoid.rule"), str(ROOT / "rules" / "track.rule")]

@@ -501,8 +501,8 @@ def test_a_file_as_out_is_named_a_file(tmp_path: Path, capsys: pytest.CaptureFix
 
 
 def test_held_out_chunks_are_the_held_out_seeds() -> None:
-    from zeigler.cli.run import held_out_chunks
     from zeigler.coevolve import held_out_seeds
+    from zeigler.heldout import held_out_chunks
 
     want = held_out_seeds(3, 23)
     got = [s for chunk in held_out_chunks(3, 23, chunk=5) for s in chunk]
@@ -547,14 +547,15 @@ def test_run_with_a_billion_maps_holds_one_chunk_at_a_time(
 
 
 def test_run_shows_its_progress_on_a_terminal(capsys: pytest.CaptureFixture[str]) -> None:
-    from zeigler.cli.run import _Progress, _Tally
+    from zeigler.cli.run import _Progress
+    from zeigler.heldout import Tally
 
     class Res:
         success = np.array([True, False])
         failure = np.array([0, 1], dtype=np.int8)
         payoff = np.array([1.0, 0.25])
 
-    tally = _Tally()
+    tally = Tally()
     tally.add(Res())
     progress = _Progress(1_000_000)
     progress.show(tally)

@@ -1,41 +1,36 @@
 """`zeigler run`: success and payoff of rule files (or a baseline) on held-out maps (design.md §7).
 
-Maps are drawn from ``zeigler.coevolve.held_out_seeds(seed, maps)``, a
+Maps are drawn from ``zeigler.coevolve.seeds.held_out_seeds(seed, maps)``, a
 ``SeedSequence`` spawn key no training problem ever uses, so a result is never
 a training score. One rule file runs through the inference engine (R0 = the
 file itself, covering as in training); several rule files run together as a
-collaboration (``zeigler.coevolve.JointController``: at each step the merged
+collaboration (``zeigler.coevolve.joint.JointController``: at each step the merged
 action of the rules they fire), merged as ``zeigler evolve`` merges its species
 (docs/design.md §6): a contradiction goes to the fitter file, its fitness being its mean payoff
 alone on :data:`MERGE_FITNESS_MAPS` combined-task maps apart from the held-out ones
 (a tie: the file given first). So the order of the files does not matter.
 A run directory stands for its ``collaboration.rule`` (or its only species file).
+The evaluation and its statistics are :mod:`zeigler.heldout`'s.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
-from collections.abc import Iterator
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from rulelang.errors import ZeiglerError
 from zeigler.cli._args import add_held_out_arguments, output_console
 from zeigler.heldout import (
+    MAP_CHUNK,
     MERGE_FITNESS_MAPS,
+    Tally,
+    controller_for,
     load_rule_files,
-    merge_fitness,
-    wilson_interval,
+    run_maps,
 )
-
-__all__ = ["load_rule_files", "merge_fitness", "wilson_interval"]
-
-if TYPE_CHECKING:
-    import numpy as np
 
 HELP = "run rule files (or a baseline) on held-out maps: success rate with a 95% interval"
 
@@ -87,68 +82,6 @@ class _TracedRules:
         return self.run.step(obs, active)
 
 
-#: Held-out maps run at once: ``zeigler run`` holds one chunk's episodes, whatever ``--maps``.
-MAP_CHUNK = 500
-
-
-def held_out_chunks(
-    seed: int, n: int, chunk: int = MAP_CHUNK
-) -> Iterator[list[np.random.SeedSequence]]:
-    """``held_out_seeds(seed, n)`` in lists of at most ``chunk``, made as they are needed.
-
-    Child ``i`` of a ``SeedSequence`` is ``SeedSequence(entropy, spawn_key=(*key, i))``
-    (numpy's ``spawn``), so map ``i`` is the same whether ``n`` maps are made at once
-    or chunk by chunk.
-    """
-    import numpy as np
-
-    from zeigler.coevolve import held_out_seeds
-
-    first = held_out_seeds(seed, 1)[0]
-    key = tuple(first.spawn_key[:-1])
-    for a in range(0, n, chunk):
-        yield [
-            np.random.SeedSequence(first.entropy, spawn_key=(*key, i), pool_size=first.pool_size)
-            for i in range(a, min(n, a + chunk))
-        ]
-
-
-class _Tally:
-    """Successes, payoff and failures of episodes, chunk by chunk."""
-
-    def __init__(self, *, per_map: bool = False) -> None:
-        self.n = 0
-        self.wins = 0
-        self.failures: dict[int, int] = {}
-        self.per_map = per_map
-        self.success_by_map: list[int] = []
-        self.payoff_by_map: list[float] = []
-        self._payoffs: list[float] = []  # one sum per chunk
-        self._one = 0.0  # the mean of the last chunk
-
-    def add(self, res: Any) -> None:
-        import numpy as np
-
-        self.n += int(res.success.size)
-        self.wins += int(np.sum(res.success))
-        codes, counts = np.unique(res.failure, return_counts=True)
-        for c, m in zip(codes.tolist(), counts.tolist(), strict=True):
-            self.failures[int(c)] = self.failures.get(int(c), 0) + int(m)
-        self._payoffs.append(float(np.sum(res.payoff)))
-        self._one = float(np.mean(res.payoff)) if res.payoff.size else 0.0
-        if self.per_map:
-            self.success_by_map.extend(int(v) for v in res.success)
-            self.payoff_by_map.extend(round(float(v), 6) for v in res.payoff)
-
-    def mean_payoff(self) -> float:
-        """The mean payoff (one chunk: numpy's mean of it, as without chunks)."""
-        if not self.n:
-            return 0.0
-        if len(self._payoffs) == 1:
-            return self._one
-        return math.fsum(self._payoffs) / self.n
-
-
 class _Progress:
     """One line on a terminal, rewritten after each chunk: maps done, success so far, time."""
 
@@ -156,7 +89,7 @@ class _Progress:
         self.total = total
         self.start = time.monotonic()
 
-    def show(self, tally: _Tally) -> None:
+    def show(self, tally: Tally) -> None:
         if tally.n >= self.total and tally.n <= MAP_CHUNK:
             return  # one chunk: nothing to follow
         spent = time.monotonic() - self.start
@@ -182,16 +115,8 @@ def _clock(seconds: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-
-    from robotsim.batch import run_episodes
-    from robotsim.config import SimConfig, SimConfigError, obs_names
-    from robotsim.controllers import RandomController, ReactiveController
-    from robotsim.tasks import Failure
     from zeigler.cli._kernels import prepare_kernels
-    from zeigler.coevolve import JointController, held_out_seeds
-    from zeigler.merge import Representative
     from zeigler.robot_schema import robot_schema
-    from zeigler.robot_task import default_engine_config
 
     if args.baseline and args.rules:
         raise ZeiglerError("give rule files or --baseline, not both")
@@ -199,53 +124,48 @@ def run(args: argparse.Namespace) -> int:
         raise ZeiglerError(
             "zeigler run: give one or more rule files, or --baseline reactive|random"
         )
-    try:
-        sim = (
-            SimConfig()
-            if args.density is None
-            else SimConfig().replace(obstacle_density=args.density)
-        )
-    except SimConfigError as e:
-        raise ZeiglerError(str(e)) from None
-    schema = robot_schema(sim)
-    files = load_rule_files(args.rules, schema) if args.rules else []
-    task = args.task
-    if task is None:
-        if len(files) > 1:
-            task = "combined"
-        elif files and files[0][1].header.task in ("avoid", "track", "combined"):
-            task = files[0][1].header.task
-        else:
-            raise ZeiglerError("say which task to run with --task avoid|track|combined")
+    sim = _sim(args.density)
+    files = load_rule_files(args.rules, robot_schema(sim)) if args.rules else []
+    task = _task(args.task, files)
     if args.trace and len(files) != 1:
         raise ZeiglerError("--trace shows the inference engine of one rule file")
     prepare_kernels()  # a first compilation is said before any map runs
-    controller: Any
-    merge: dict[str, float] | None = None  # several files: each one's fitness in the merge
-    if args.baseline == "reactive":
-        controller, label = ReactiveController(sim), "reactive baseline"
-    elif args.baseline == "random":
-        controller, label = RandomController(sim), "random baseline"
-    elif len(files) == 1:
-        from zeigler.controller import RuleController
-
-        rs = files[0][1]
-        controller = RuleController(rs.rules, rs.rules, schema, default_engine_config(task, sim))
-        label = files[0][0]
+    controller, label, merge = controller_for(files, args.baseline, task, sim, args.seed)
+    tally = _run_maps(args, task, controller, sim)
+    if args.json:
+        print(json.dumps(_result(args, task, sim, label, tally, merge), sort_keys=True))
     else:
-        fitness = merge_fitness([rs for _, rs in files], sim, args.seed)
-        reps = [
-            Representative.from_rule_set(rs.header.species or Path(name).stem, rs, fit)
-            for (name, rs), fit in zip(files, fitness, strict=True)
-        ]
-        controller = JointController(reps, obs_names(sim))
-        label = " + ".join(name for name, _ in files)
-        merge = {name: round(fit, 6) for (name, _), fit in zip(files, fitness, strict=True)}
-    tally = _Tally(per_map=args.per_map)
+        _print_result(args.seed, task, sim, label, tally, merge)
+    if args.trace:
+        _print_trace(files[0][1], task, sim, args.seed)
+    return 0
+
+
+def _sim(density: float | None) -> Any:
+    from robotsim.config import SimConfig, SimConfigError
+
+    try:
+        return SimConfig() if density is None else SimConfig().replace(obstacle_density=density)
+    except SimConfigError as e:
+        raise ZeiglerError(str(e)) from None
+
+
+def _task(task: str | None, files: list[tuple[str, Any]]) -> str:
+    if task is not None:
+        return task
+    if len(files) > 1:
+        return "combined"
+    if files and files[0][1].header.task in ("avoid", "track", "combined"):
+        return str(files[0][1].header.task)
+    raise ZeiglerError("say which task to run with --task avoid|track|combined")
+
+
+def _run_maps(args: argparse.Namespace, task: str, controller: Any, sim: Any) -> Tally:
+    """The held-out maps in chunks of :data:`MAP_CHUNK`, the first drawn with ``--render``,
+    the progress shown on a terminal."""
     progress = _Progress(args.maps) if sys.stderr.isatty() else None
-    for k, seeds in enumerate(held_out_chunks(args.seed, args.maps)):
-        res = run_episodes(task, controller, seeds, sim, record=args.render is not None and k == 0)
-        tally.add(res)
+
+    def on_chunk(k: int, res: Any, tally: Tally) -> None:
         if k == 0 and args.render:
             from robotsim.render import render_episode
 
@@ -255,59 +175,88 @@ def run(args: argparse.Namespace) -> int:
                 raise ZeiglerError(f"{args.render}: cannot write the picture: {e}") from None
         if progress is not None:
             progress.show(tally)
+
+    tally = run_maps(
+        task,
+        controller,
+        args.seed,
+        args.maps,
+        sim,
+        chunk=MAP_CHUNK,
+        per_map=args.per_map,
+        record_first=args.render is not None,
+        on_chunk=on_chunk,
+    )
     if progress is not None:
         progress.done()
-    n, wins = tally.n, tally.wins
-    lo, hi = wilson_interval(wins, n)
-    rate = wins / n if n else 0.0
-    mean_payoff = tally.mean_payoff()
-    failures = {
-        f.name.lower(): tally.failures.get(int(f), 0) for f in Failure if f is not Failure.NONE
-    }
+    return tally
+
+
+def _result(
+    args: argparse.Namespace,
+    task: str,
+    sim: Any,
+    label: str,
+    tally: Tally,
+    merge: dict[str, float] | None,
+) -> dict[str, Any]:
+    """The ``--json`` object."""
+    lo, hi = tally.interval()
     out: dict[str, Any] = {
         "task": task,
-        "maps": n,
+        "maps": tally.n,
         "seed": args.seed,
         "density": sim.obstacle_density,
         "controller": label,
-        "success_rate": rate,
+        "success_rate": tally.rate,
         "ci_low": lo,
         "ci_high": hi,
-        "mean_payoff": mean_payoff,
-        "failures": failures,
+        "mean_payoff": tally.mean_payoff(),
+        "failures": tally.failure_counts(),
     }
     if merge is not None:
         out["merge_fitness"] = merge
     if args.per_map:
-        out["success_by_map"] = tally.success_by_map
-        out["payoff_by_map"] = tally.payoff_by_map
-    if args.json:
-        print(json.dumps(out, sort_keys=True))
-    else:
-        maps = f"{n} held-out map{'s' if n != 1 else ''}"
-        print(
-            f"{label}: task {task}, {maps} (seed {args.seed}, density "
-            f"{sim.obstacle_density:g}): success {100 * rate:.1f}% "
-            f"(95% CI {100 * lo:.1f}-{100 * hi:.1f}%), mean payoff {mean_payoff:.3f}"
-        )
-        if merge is not None:
-            fitter = max(merge, key=lambda k: merge[k])  # the first of equals
-            figures = ", ".join(f"{k} {v:.3f}" for k, v in merge.items())
-            print(
-                f"  merged: contradictions go to {fitter} (mean payoff alone on "
-                f"{MERGE_FITNESS_MAPS} other combined maps: {figures})"
-            )
-        if n > wins:
-            why = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in failures.items() if v)
-            print(f"  failed: {why} (of {n})")
-    if args.trace:
-        from rulelang.engine import Engine
-        from rulelang.trace import render_trace
+        out["success_by_map"] = [int(v) for v in tally.success_by_map]
+        out["payoff_by_map"] = [round(float(v), 6) for v in tally.payoff_by_map]
+    return out
 
-        rs = files[0][1]
-        traced = _TracedRules(
-            Engine(rs.rules, schema, r0=rs.rules, config=default_engine_config(task, sim))
+
+def _print_result(
+    seed: int, task: str, sim: Any, label: str, tally: Tally, merge: dict[str, float] | None
+) -> None:
+    n, lo, hi = tally.n, *tally.interval()
+    maps = f"{n} held-out map{'s' if n != 1 else ''}"
+    print(
+        f"{label}: task {task}, {maps} (seed {seed}, density "
+        f"{sim.obstacle_density:g}): success {100 * tally.rate:.1f}% "
+        f"(95% CI {100 * lo:.1f}-{100 * hi:.1f}%), mean payoff {tally.mean_payoff():.3f}"
+    )
+    if merge is not None:
+        fitter = max(merge, key=lambda k: merge[k])  # the first of equals
+        figures = ", ".join(f"{k} {v:.3f}" for k, v in merge.items())
+        print(
+            f"  merged: contradictions go to {fitter} (mean payoff alone on "
+            f"{MERGE_FITNESS_MAPS} other combined maps: {figures})"
         )
-        run_episodes(task, traced, held_out_seeds(args.seed, 1), sim)
-        output_console().print(render_trace(traced.run.trace, traced.run.stats.rules))
-    return 0
+    if n > tally.wins:
+        failures = tally.failure_counts()
+        why = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in failures.items() if v)
+        print(f"  failed: {why} (of {n})")
+
+
+def _print_trace(rs: Any, task: str, sim: Any, seed: int) -> None:
+    """The engine trace of the rule file on the first held-out map."""
+    from robotsim.batch import run_episodes
+    from rulelang.engine import Engine
+    from rulelang.trace import render_trace
+    from zeigler.coevolve.seeds import held_out_seeds
+    from zeigler.robot_schema import robot_schema
+    from zeigler.robot_task import default_engine_config
+
+    engine = Engine(
+        rs.rules, robot_schema(sim), r0=rs.rules, config=default_engine_config(task, sim)
+    )
+    traced = _TracedRules(engine)
+    run_episodes(task, traced, held_out_seeds(seed, 1), sim)
+    output_console().print(render_trace(traced.run.trace, traced.run.stats.rules))
