@@ -3,11 +3,11 @@ and robotsim."""
 
 from zeigler.config import ZeiglerConfig
 from zeigler.controller import RuleController
-from zeigler.driver import run_species
 from zeigler.evolve import GenerationReport, Zeigler
 from zeigler.history import HistoryEntry, RuleHistory
 from zeigler.master import MasterRule, MasterRuleSet
 from zeigler.robot_task import RobotTask
+from zeigler.run import Run, RunSpec
 from zeigler.rundir import RunDirectory
 from zeigler.task import Evaluation, PursuitTask, Task
 
@@ -21,9 +21,10 @@ __all__ = [
     "RobotTask",
     "RuleController",
     "RuleHistory",
+    "Run",
     "RunDirectory",
+    "RunSpec",
     "Task",
     "Zeigler",
     "ZeiglerConfig",
-    "run_species",
 ]

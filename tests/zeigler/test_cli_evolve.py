@@ -323,28 +323,14 @@ def test_serial_and_dask_local_cluster_give_the_same_run_directory(tmp_path: Pat
         assert (
             evolve(*SEEDS, *TINY, "--generations", "2", "--out", str(out), "--quiet", *extra) == 0
         )
-    a, b = runs
-    names = sorted(p.name for p in a.iterdir())
-    assert names == sorted(p.name for p in b.iterdir())
-    for name in names:
-        if name == "checkpoint.json":
-            assert _without_wall_clock(json.loads((a / name).read_text())) == _without_wall_clock(
-                json.loads((b / name).read_text())
-            )
-        elif name == "history.jsonl":
-            rows = [
-                [_without_wall_clock(json.loads(ln)) for ln in (d / name).read_text().splitlines()]
-                for d in runs
-            ]
-            assert rows[0] == rows[1]
-        else:
-            assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    same_run_directory(*runs)
 
 
-def _same_run_directory(a: Path, b: Path) -> None:
-    """Every file of two run directories equal, wall-clock fields apart."""
-    names = sorted(p.name for p in a.iterdir())
-    assert names == sorted(p.name for p in b.iterdir())
+def same_run_directory(a: Path, b: Path) -> None:
+    """Every file of two run directories equal, wall-clock fields apart (hidden temporary
+    files, which only a killed run leaves, are not compared)."""
+    names = sorted(p.name for p in a.iterdir() if not p.name.startswith("."))
+    assert names == sorted(p.name for p in b.iterdir() if not p.name.startswith("."))
     for name in names:
         if name == "checkpoint.json":
             assert _without_wall_clock(json.loads((a / name).read_text())) == _without_wall_clock(
@@ -372,7 +358,7 @@ def test_the_plain_reference_gives_the_same_run_directory(
             monkeypatch.setenv("ROBOTSIM_JIT", "0")
             monkeypatch.setenv("RULELANG_JIT", "0")
         assert evolve(*SEEDS, *TINY, "--generations", "2", "--out", str(out), "--quiet") == 0
-    _same_run_directory(*runs)
+    same_run_directory(*runs)
 
 
 def test_bad_scheduler_address_exits_2_before_making_the_run(

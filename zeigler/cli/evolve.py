@@ -1,10 +1,9 @@
 """`zeigler evolve`: evolve species from seed rule files, with their collaboration (design.md §6).
 
-The run directory gets, after every generation, ``checkpoint.json`` (atomic) and
-``history.jsonl``; ``<species>.rule`` (each species' best-so-far set) and
-``collaboration.rule`` (two or more species) whenever a best-so-far set changed,
-every 10 generations and at the end; ``curves.png`` at most every 30 s and at the
-end; the run's configuration once, at the start.
+The options become a :class:`zeigler.run.RunSpec` (or must agree with the one a resumed
+run holds); :class:`zeigler.run.Run` runs it and keeps the run directory. This module
+adds the progress display, Ctrl-C / SIGTERM (stop after the generation, everything
+saved) and the summary.
 """
 
 from __future__ import annotations
@@ -13,16 +12,16 @@ import argparse
 import dataclasses
 import signal
 import sys
-import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import ExitStack, contextmanager
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rulelang.errors import ZeiglerError
 from zeigler.cli._args import positive, whole_number
+from zeigler.run import CHECKPOINT_VERSION, checked_config, sim_from_json
 from zeigler.runcheck import (
     MAX_EPISODES,
     MAX_GENERATIONS,
@@ -30,6 +29,12 @@ from zeigler.runcheck import (
     MAX_PROBLEMS,
     MAX_SEED,
 )
+
+if TYPE_CHECKING:
+    from zeigler.run import Run, RunSpec
+
+#: ``zeigler show`` checks a run directory with these, as a resume does
+__all__ = ["CHECKPOINT_VERSION", "add_arguments", "checked_config", "run"]
 
 HELP = "evolve species from seed rule files (one Zeigler each) and their merged collaboration"
 
@@ -41,16 +46,7 @@ DEFAULT_GENERATIONS = 100
 #: (docs/results.md).
 DEFAULT_RACING_GENERATIONS = 30
 DEFAULT_SEED = 1
-#: Format tag of the evolve command's configuration and checkpoint.
-CONFIG_VERSION = "zeigler-evolve/1"
-CHECKPOINT_VERSION = "zeigler-evolve-checkpoint/3"
-#: curves.png is redrawn at most this often (wall seconds) while a run goes on, and at its end
-CURVES_EVERY_S = 30.0
-#: the rule files are rewritten when a best-so-far set changed, every RULES_EVERY
-#: generations, and at the end (the checkpoint, written every generation, has it all)
-RULES_EVERY = 10
-#: modules local worker processes load before their first job (zeigler.parallel preload)
-WORKER_PRELOAD = ("zeigler._preload",)
+_sim_from_json = sim_from_json  # zeigler show's name for it
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -137,7 +133,7 @@ def _zeigler_config(args: argparse.Namespace) -> Any:
             changes["retest_problems"] = args.retest
     cfg = base.replace(**changes)
     if len(args.files) > 1 and cfg.model != "racing":  # the thesis loop searches around
-        from zeigler.coevolve import coevolution_zeigler_config
+        from zeigler.coevolve.config import coevolution_zeigler_config
 
         cfg = coevolution_zeigler_config(cfg)
     return cfg
@@ -159,135 +155,43 @@ def _racing_config(rc: Any, args: argparse.Namespace) -> Any:
     )
 
 
-def _sim_to_json(sim: Any) -> dict[str, Any]:
-    return {
-        f.name: list(v) if isinstance(v := getattr(sim, f.name), tuple) else v
-        for f in dataclasses.fields(sim)
-    }
-
-
-def _sim_from_json(d: Any) -> Any:
-    from robotsim.config import SimConfig, SimConfigError
-
-    if not isinstance(d, dict):
-        raise ZeiglerError("the run's simulator configuration is not an object")
-    known = {f.name for f in dataclasses.fields(SimConfig)}
-    unknown = sorted(set(d) - known)
-    if unknown:
-        raise ZeiglerError(
-            "the run's simulator configuration has unknown keys: " + ", ".join(unknown)
-        )
-    try:
-        fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-        return SimConfig(**fields)
-    except (SimConfigError, TypeError) as e:
-        raise ZeiglerError(f"the run's simulator configuration is invalid: {e}") from None
-
-
-def _run_config(
-    species: Any, zcfg: Any, coevo: Any, seed: int, generations: int, sim: Any
-) -> dict[str, Any]:
-    return {
-        "version": CONFIG_VERSION,
-        "species": [
-            {"name": s.name, "task": s.task, "file": s.source, "text": s.text} for s in species
-        ],
-        "seed": seed,
-        "generations": generations,
-        "zeigler": zcfg.to_json(),
-        "coevolution": coevo.to_json(),
-        "sim": _sim_to_json(sim),
-    }
-
-
-@dataclasses.dataclass(slots=True)
-class _Run:
-    rd: Any
-    species: tuple[Any, ...]
-    zcfg: Any
-    coevo: Any
-    seed: int
-    generations: int
-    sim: Any
-    resumed: bool
-
-
-def _new_run(args: argparse.Namespace) -> _Run:
+def _new_spec(args: argparse.Namespace) -> tuple[RunSpec, Path]:
+    """The run the options describe, and its directory."""
     from robotsim.config import SimConfig
-    from zeigler.coevolve import CoevolutionConfig
+    from zeigler.coevolve.config import CoevolutionConfig
     from zeigler.robot_schema import robot_schema
-    from zeigler.rundir import LOCK_FILE, RunDirectory
+    from zeigler.run import RunSpec, check_new_directory
     from zeigler.species import load_species
 
     if not args.files:
         raise ZeiglerError("zeigler evolve: give one seed rule file per species (or --resume DIR)")
-    species = load_species(args.files, robot_schema())
+    species = tuple(load_species(args.files, robot_schema()))
     zcfg = _zeigler_config(args)
-    coevo = CoevolutionConfig()
     seed = DEFAULT_SEED if args.seed is None else args.seed
     default = DEFAULT_RACING_GENERATIONS if zcfg.model == "racing" else DEFAULT_GENERATIONS
     generations = default if args.generations is None else args.generations
-    sim = SimConfig()
     out = Path(args.out) if args.out else Path("runs") / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    if out.exists() and not out.is_dir():
-        raise ZeiglerError(f"{out}: is a file, not a directory; choose another --out")
-    if out.exists() and any(p.name != LOCK_FILE for p in out.iterdir()):
-        raise ZeiglerError(
-            f"{out}: already exists and is not empty; choose another --out, "
-            f"or continue a run with --resume {out}"
-        )
-    return _Run(RunDirectory(out), species, zcfg, coevo, seed, generations, sim, False)
+    check_new_directory(out)
+    return RunSpec(species, zcfg, CoevolutionConfig(), seed, generations, SimConfig()), out
 
 
-def checked_config(rd: Any) -> dict[str, Any]:
-    """The run directory's ``config.json``, its version and every field checked
-    (``zeigler.runcheck``) before anything is made from it."""
-    from zeigler.runcheck import check_config
-
-    cfg: dict[str, Any] = rd.config
-    where = str(rd.run_file)
-    if cfg.get("version") != CONFIG_VERSION:
-        raise ZeiglerError(
-            f"{where}: run made by another version ({cfg.get('version')!r}, "
-            f"expected {CONFIG_VERSION!r})"
-        )
-    check_config(cfg, where)
-    return cfg
-
-
-def _resumed_run(args: argparse.Namespace, held: ExitStack) -> _Run:
-    from zeigler.coevolve import CoevolutionConfig
+def _agree(args: argparse.Namespace, stored: RunSpec, path: Path) -> None:
+    """Seed files and options given with ``--resume`` agree with the run's."""
     from zeigler.config import ZeiglerConfig
     from zeigler.robot_schema import robot_schema
-    from zeigler.rundir import RunDirectory
-    from zeigler.species import load_species, parse_species
+    from zeigler.species import load_species
 
-    if args.out is not None:
-        raise ZeiglerError("--out and --resume cannot be used together")
-    rd = RunDirectory.open(args.resume, writer="zeigler evolve --resume")  # the one writer
-    held.callback(rd.close)
-    cfg = checked_config(rd)
-    where = str(rd.run_file)
-    schema = robot_schema()
-    try:
-        stored = tuple(parse_species(s["text"], s["file"], schema) for s in cfg["species"])
-        zcfg = ZeiglerConfig.from_json(cfg["zeigler"])
-        coevo = CoevolutionConfig.from_json(cfg["coevolution"])
-        seed = int(cfg["seed"])
-        generations = int(cfg["generations"])
-        sim = _sim_from_json(cfg["sim"])
-    except (KeyError, TypeError, ValueError) as e:
-        raise ZeiglerError(f"{where}: incomplete run configuration ({e!r})") from None
-    except ZeiglerError as e:
-        raise ZeiglerError(f"{where}: {e.format()}") from None
     if args.files:
-        given = load_species(args.files, schema)
-        if [(s.name, s.task, s.seed) for s in given] != [(s.name, s.task, s.seed) for s in stored]:
+        given = load_species(args.files, robot_schema())
+        if [(s.name, s.task, s.seed) for s in given] != [
+            (s.name, s.task, s.seed) for s in stored.species
+        ]:
             raise ZeiglerError(
-                f"the seed files given do not agree with the run in {rd.path} (its species: "
-                + ", ".join(f"{s.name} from {s.source}" for s in stored)
+                f"the seed files given do not agree with the run in {path} (its species: "
+                + ", ".join(f"{s.name} from {s.source}" for s in stored.species)
                 + "); give the same files, or none"
             )
+    zcfg = stored.zeigler
     if args.model is None:  # the options are read as the run's model reads them
         args = argparse.Namespace(**{**vars(args), "model": zcfg.model})
     wanted = _zeigler_config(args).to_json()
@@ -304,35 +208,13 @@ def _resumed_run(args: argparse.Namespace, held: ExitStack) -> _Run:
             key = "racing"
         if getattr(args, opt) is not None and wanted[key] != mine[key]:
             raise ZeiglerError(
-                f"--{opt} {getattr(args, opt)} does not agree with the run in {rd.path} "
+                f"--{opt} {getattr(args, opt)} does not agree with the run in {path} "
                 f"({key} = {mine.get(key, defaults[key])})"
             )
-    if args.seed is not None and args.seed != seed:
+    if args.seed is not None and args.seed != stored.seed:
         raise ZeiglerError(
-            f"--seed {args.seed} does not agree with the run in {rd.path} (seed {seed})"
+            f"--seed {args.seed} does not agree with the run in {path} (seed {stored.seed})"
         )
-    if args.generations is not None:
-        generations = args.generations
-    return _Run(rd, stored, zcfg, coevo, seed, generations, sim, True)
-
-
-def _check_checkpoint(ck: dict[str, Any], r: _Run, where: Path) -> None:
-    """The checkpoint agrees with the run (zeigler.runcheck), before anything is done with it."""
-    from zeigler.robot_schema import robot_schema
-    from zeigler.runcheck import RunFacts, check_checkpoint
-
-    if ck.get("version") != CHECKPOINT_VERSION:
-        raise ZeiglerError(
-            f"{where}: not a checkpoint of this version (expected {CHECKPOINT_VERSION!r})"
-        )
-    facts = RunFacts(
-        tuple(s.name for s in r.species),
-        {s.name: s.seed.rules for s in r.species},
-        r.seed,
-        r.zcfg.to_json(),
-        robot_schema(r.sim),
-    )
-    check_checkpoint(ck, facts, str(where))
 
 
 # -- the loop --------------------------------------------------------------------------------
@@ -375,171 +257,79 @@ def _sigint(stop: _Stop) -> Iterator[None]:
             signal.signal(sig, old)
 
 
-class _Curves:
-    """Draws curves.png; without matplotlib it says so once and the run goes on."""
-
-    def __init__(self, where: Callable[[], Path]) -> None:
-        self.where = where
-        self.unavailable = False
-        self.drawn = time.monotonic()  # the first picture after CURVES_EVERY_S
-
-    def draw(self, lines: list[dict[str, Any]]) -> None:
-        from zeigler.curves import plot_curves
-
-        self.drawn = time.monotonic()
-        if self.unavailable:
-            return
-        path = self.where()
-        try:
-            plot_curves(lines, path / "curves.png", title=str(path.name))
-        except ZeiglerError as e:
-            self.unavailable = True
-            print(f"warning: no curves.png: {e.message}", file=sys.stderr)
-
-
 def _count(n: int, noun: str) -> str:
     return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
-def _save(rd: Any, co: Any, lines: list[dict[str, Any]], planned: int) -> None:
-    """The checkpoint: the whole coevolution state, every history line so far, and the
-    generations this invocation runs to (a resume may extend the run's first plan)."""
-    rd.save_checkpoint(
-        {
-            "version": CHECKPOINT_VERSION,
-            "coevolution": co.state_dict(fragments=True),
-            "history_lines": lines,
-            "planned_generations": planned,
-        }
-    )
-
-
-def _write_rule_files(rd: Any, co: Any, names: list[str]) -> None:
-    """``<species>.rule`` and ``collaboration.rule``: best-so-far sets with statistics."""
-    from zeigler.coevolve import rule_file_text
-    from zeigler.species import COLLABORATION
-
-    for name in names:
-        rd.write_rule_file(f"{name}.rule", rule_file_text(name, co.species[name]))
-    if co.collaboration is not None:
-        rd.write_rule_file(
-            f"{COLLABORATION}.rule",
-            rule_file_text(COLLABORATION, co.collaboration, provenance=co.provenance),
-        )
-
-
 def run(args: argparse.Namespace) -> int:
-    with ExitStack() as held:  # the run directory's lock, given up however the command ends
-        return _evolve(args, held)
-
-
-def _evolve(args: argparse.Namespace, held: ExitStack) -> int:
     from zeigler.cli._kernels import prepare_kernels
-    from zeigler.coevolve import (
-        Coevolution,
-        RobotStateCollector,
-        history_lines,
-    )
+    from zeigler.run import Run, warm_workers
+
+    warm_workers(args.workers, args.scheduler)  # warm workers while the run is set up
+    if args.resume:
+        if args.out is not None:
+            raise ZeiglerError("--out and --resume cannot be used together")
+        r = Run.resume(
+            args.resume,
+            generations=args.generations,
+            check=lambda spec, path: _agree(args, spec, path),
+            workers=args.workers,
+            scheduler=args.scheduler,
+        )
+    else:
+        spec, out = _new_spec(args)
+        r = Run.new(out, spec, workers=args.workers, scheduler=args.scheduler)
+    with r:
+        prepare_kernels()  # a first compilation is said before the display starts
+        stop = _evolve(r, quiet=args.quiet)
+    return _summary(r, stop)
+
+
+def _evolve(r: Run, *, quiet: bool) -> _Stop:
+    """Step the run to its plan, or until a first Ctrl-C / SIGTERM, showing its progress;
+    then finish it."""
     from zeigler.display import make_display
-    from zeigler.parallel import make_executor, prepare_workers
-    from zeigler.robot_task import RobotTask
-    from zeigler.runcheck import check_restored
-    from zeigler.rundir import RunDirectory
+
+    stop = _Stop()
+    display = make_display(quiet=quiet)
+    stop.on_request = lambda name: display.message(
+        f"{name}: stopping after this generation (again to abort at once)"
+    )
+    with _sigint(stop):
+        display.start(r.generation, r.planned)
+        try:
+            while not r.done and not stop.requested:
+                display.update(r.step())
+            last = r.finish()  # the collaboration's generation that is one behind
+            if last is not None:
+                display.update(last)
+        finally:
+            display.stop()
+    return stop
+
+
+def _summary(r: Run, stop: _Stop) -> int:
+    """What the run did and where it is; 128 + the signal's number when it was stopped."""
     from zeigler.species import COLLABORATION
 
-    if args.workers > 1 and args.scheduler is None:
-        prepare_workers(WORKER_PRELOAD)  # warm workers while the run is set up
-    r = _resumed_run(args, held) if args.resume else _new_run(args)
-    rd = r.rd
-    lines: list[dict[str, Any]] = []
-    state: dict[str, Any] | None = None
-    if r.resumed and rd.has_checkpoint():
-        ck = rd.load_checkpoint(lambda ck: _check_checkpoint(ck, r, rd.checkpoint_file))
-        state = ck["coevolution"]
-        lines = list(ck["history_lines"])
-        done = int(state["generation"])
-        if args.generations is None:  # the plan, as a resume may have extended it
-            r.generations = max(r.generations, int(ck.get("planned_generations", 0)))
-        elif args.generations < done:
-            raise ZeiglerError(
-                f"--generations {args.generations}: the run in {rd.path} has done {done} "
-                f"generations already; give more than {done} to continue it"
-            )
-    task_names = {s.task for s in r.species} | ({"combined"} if len(r.species) > 1 else set())
-    stop = _Stop()
-    curves = _Curves(lambda: rd.path)
-    with make_executor(args.workers, args.scheduler, preload=WORKER_PRELOAD) as pool:
-        executor = None if pool.kind == "serial" else pool
-        tasks = {t: RobotTask(t, r.sim, executor=executor) for t in sorted(task_names)}
-        collector = RobotStateCollector(r.sim, executor=executor) if len(r.species) > 1 else None
-        if state is None:
-            co = Coevolution(r.species, tasks, r.zcfg, r.coevo, r.seed, collector)
-        else:
-            co = Coevolution.from_state_dict(
-                state, r.species, tasks, r.zcfg, r.coevo, r.seed, collector
-            )
-            check_restored(co, str(rd.checkpoint_file))
-        if not r.resumed:  # created only once the workers and the species are there
-            rd = RunDirectory.create(
-                rd.path,
-                _run_config(r.species, r.zcfg, r.coevo, r.seed, r.generations, r.sim),
-                command="zeigler evolve",
-            )
-            held.callback(rd.close)
-        rd.write_in_background()  # the next generation computes while files are written
-        prepare_kernels()  # a first compilation is said before the display starts
-        display = make_display(quiet=args.quiet)
-        stop.on_request = lambda name: display.message(
-            f"{name}: stopping after this generation (again to abort at once)"
-        )
-        names = [s.name for s in r.species]
-        with _sigint(stop):
-            display.start(co.generation, r.generations)
-            try:
-                while co.generation < r.generations and not stop.requested:
-                    report = co.step()
-                    lines.extend(history_lines(report))
-                    _save(rd, co, lines, r.generations)
-                    changed = any(rep.accepted for _, rep in report.species) or (
-                        report.collaboration is not None and report.collaboration.accepted
-                    )
-                    if changed or co.generation % RULES_EVERY == 0:
-                        _write_rule_files(rd, co, names)
-                    if time.monotonic() - curves.drawn >= CURVES_EVERY_S:
-                        curves.draw(lines)
-                    display.update(report)
-                last = co.finish()  # the collaboration's generation that is one behind
-                if last is not None:
-                    lines.extend(history_lines(last))
-                    _save(rd, co, lines, r.generations)
-                    display.update(last)
-                if lines:  # the state the last checkpoint holds
-                    _write_rule_files(rd, co, names)
-            finally:
-                display.stop()
-                rd.close()  # everything submitted is on disk before curves and the summary
-        if lines:
-            curves.draw(lines)
+    path, co = r.directory.path, r.coevolution
     out = sys.stdout
-    if stop.requested and co.generation < r.generations:
+    if stop.requested and not r.done:
         out.write(
             f"{STOP_SIGNALS.get(stop.signum, stop.signum.name)}: stopped after generation "
-            f"{co.generation} of {r.generations}; everything is saved in {rd.path}; "
-            f"continue with: zeigler evolve --resume {rd.path}\n"
+            f"{r.generation} of {r.planned}; everything is saved in {path}; "
+            f"continue with: zeigler evolve --resume {path}\n"
         )
         return 128 + int(stop.signum)
-    out.write(f"{rd.path}: {_count(co.generation, 'generation')}\n")
-    for name, z in co.species.items():
+    out.write(f"{path}: {_count(r.generation, 'generation')}\n")
+    instances = [*co.species.items()]
+    if co.collaboration is not None:
+        instances.append((COLLABORATION, co.collaboration))
+    for name, z in instances:
         out.write(
             f"  {name}: best-so-far CR {z.best_cr:.1f} ({_count(len(z.best.rules), 'rule')})\n"
         )
-    if co.collaboration is not None:
-        c = co.collaboration
-        out.write(
-            f"  {COLLABORATION}: best-so-far CR {c.best_cr:.1f} "
-            f"({_count(len(c.best.rules), 'rule')})\n"
-        )
-    out.write(_next_steps(rd.path, r.species, co.collaboration is not None))
+    out.write(_next_steps(path, r.spec.species, co.collaboration is not None))
     return 0
 
 
