@@ -1,4 +1,4 @@
-"""Per-task overhead of the executors of zeigler.parallel (issue 7) on a trivial task.
+"""Per-task overhead of the executors of zeigler.parallel on a trivial task.
 
 Usage: .venv/bin/python bench/executor_overhead.py [--tasks N] [--json]
 

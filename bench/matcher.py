@@ -1,4 +1,4 @@
-"""Benchmark: the compiled bitset matcher against the plain Python reference (issue 4).
+"""Benchmark: the compiled bitset matcher against the plain Python reference.
 
 Workload: the robot schema's shape (14 sensors), random rules of realistic
 generality — each rule conditions on a random subset of the sensors (each with

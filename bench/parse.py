@@ -3,7 +3,7 @@
 Prints rules/s for ``rulelang.parse(text, schema=robot_schema())`` (syntax,
 AST building and validation) and for ``Lark.parse`` of the same grammar with
 Lark's basic lexer building a bare parse tree, and the ratio of their times
-(issue 2 asks for at least 4,000 rules/s and a ratio of at most 1.5). The same
+(the target: at least 4,000 rules/s and a ratio of at most 1.5). The same
 bare parse with our lexer is shown too. Times are CPU time of this process
 (``time.process_time``), best of ``--repeat``: the machine is shared.
 

@@ -9,8 +9,8 @@ It runs (or, with ``--runs`` holding them already, reuses) the default ``zeigler
 from the shipped seed files for each run seed, and from the weak seeds of
 ``bench/weak_seeds/`` (and ``bench/avoid_weak_seed.rule``); compares each result with
 its own seeds and the reactive baseline on the same held-out maps (``zeigler compare``);
-reads the CMA-ES baselines of ``bench/results/cma_baselines.json``
-(``bench/cma_baselines.py``); and writes the page with its pictures under
+reads the CMA-ES baselines of ``experiments/results/cma_baselines.json``
+(``experiments/cma_baselines.py``); and writes the page with its pictures under
 ``docs/results/``. ``--quick`` makes every run tiny (for the tests), and the page says so.
 """
 
@@ -428,7 +428,7 @@ def section_budgets(a: argparse.Namespace, cmpd: Mapping[str, Any]) -> list[str]
         "",
         "The collaboration as it stood when its run had used the given robot-steps (every "
         "instance's episodes and the merges counted), on the same held-out maps as "
-        "CMA-ES (pycma, `bench/cma_baselines.py`, its held-out success at the same budgets: "
+        "CMA-ES (pycma, `experiments/cma_baselines.py`, its held-out success at the same budgets: "
         "`neural` — a 12-unit tanh policy on 23 inputs learned from scratch; `reactive` — "
         "the reactive controller's 13 thresholds tuned from their defaults). Mean over run "
         "seeds (range, number of runs):",

@@ -1,4 +1,4 @@
-"""bench/cma_baselines.py: the neural policy's inputs and actions, the reactive thresholds'
+"""experiments/cma_baselines.py: the neural policy's inputs and actions, the reactive thresholds'
 search space, and a tiny CMA-ES run being a function of its seed."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench import cma_baselines as cb
+from experiments import cma_baselines as cb
 from robotsim.config import SimConfig, obs_names
 from robotsim.controllers import ReactiveController
 from robotsim.streams import EpisodeStreams

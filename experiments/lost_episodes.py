@@ -3,9 +3,9 @@ baseline) on held-out combined-task maps, sorted by what the robot was doing.
 
 Usage::
 
-    .venv/bin/python bench/lost_episodes.py rules/avoid.rule rules/track.rule \\
+    .venv/bin/python experiments/lost_episodes.py rules/avoid.rule rules/track.rule \\
         [--maps 1000] [--seed 5]
-    .venv/bin/python bench/lost_episodes.py --baseline reactive
+    .venv/bin/python experiments/lost_episodes.py --baseline reactive
 
 The controller is the one ``zeigler run`` builds (several files merged by fitness, one
 file through the engine with R0 = itself), on ``zeigler run``'s held-out maps. A lost

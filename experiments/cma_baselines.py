@@ -3,10 +3,10 @@ the reactive controller's thresholds tuned, judged on ``zeigler run``'s held-out
 
 Usage::
 
-    .venv/bin/python bench/cma_baselines.py neural --budget 20000000 --seed 1 --json out.json
-    .venv/bin/python bench/cma_baselines.py reactive --budget 20000000 --seed 1 --json out.json
-    .venv/bin/python bench/cma_baselines.py collect out1.json out2.json ... \\
-        --out bench/results/cma_baselines.json
+    .venv/bin/python experiments/cma_baselines.py neural --budget 20000000 --seed 1 --json a.json
+    .venv/bin/python experiments/cma_baselines.py reactive --budget 20000000 --seed 1 --json b.json
+    .venv/bin/python experiments/cma_baselines.py collect a.json b.json ... \\
+        --out experiments/results/cma_baselines.json
 
 Both learners are outside baselines for the rule learner: same task (``combined``), same
 simulator (``SimConfig()``), same observations and actions, same held-out maps. Both are
@@ -47,7 +47,7 @@ held-out evaluations).
 
 Cost. A 20M-robot-step run takes about 1 min (neural) and 4-6 min (reactive: 16
 controllers' numpy code a simulator step) on the project's shared two-core machine.
-``bench/results/cma_baselines.json`` holds three seeds of each learner to 20M
+``experiments/results/cma_baselines.json`` holds three seeds of each learner to 20M
 (``collect`` of their ``--json`` files).
 """
 
@@ -549,7 +549,7 @@ def collect(paths: Sequence[Path], keep_maps: Sequence[int]) -> dict[str, Any]:
             ]
     return {
         "description": (
-            "CMA-ES baselines (bench/cma_baselines.py) on the combined task: held-out "
+            "CMA-ES baselines (experiments/cma_baselines.py) on the combined task: held-out "
             "success of the distribution mean at budget checkpoints (robot-steps), on "
             "zeigler.coevolve.held_out_seeds(maps_seed, maps); per-map outcomes (0/1, "
             f"in the seeds' order) kept at targets {list(keep_maps)}"

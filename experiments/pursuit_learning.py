@@ -7,7 +7,7 @@ set measured in the same run (the reference). Used for the firing-order decision
 docs/fidelity.md ("First population"): the figures of the alternative orders came
 from editing ``zeigler.evolve._firing_key`` and running this again.
 
-    .venv/bin/python bench/pursuit_learning.py [--seeds 10 .. 61] [--generations 41] [--json]
+    .venv/bin/python experiments/pursuit_learning.py [--seeds 10 .. 61] [--generations 41] [--json]
 """
 
 from __future__ import annotations

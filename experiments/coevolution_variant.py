@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python bench/coevolution_variant.py --seeds 1 2 3 4 5 6 7 8 \\
+    .venv/bin/python experiments/coevolution_variant.py --seeds 1 2 3 4 5 6 7 8 \\
         [--config '{"initial_space": "seed"}'] [--coevolution '{"remerge": "every"}'] \\
         [--seed-files rules/avoid.rule rules/track.rule] [--generations 100] [--maps 200] \\
         [--json] [--trace] [--keep DIR]

@@ -1,4 +1,4 @@
-"""Learning on the ``avoid`` task: best-so-far curve and held-out comparison (issue 5).
+"""Learning on the ``avoid`` task: best-so-far curve and held-out comparison.
 
 Evolves the ``rules/avoid.rule`` species for G generations per run seed, then
 runs the evolved set, its seed set, a random rule set of the same size and the
@@ -7,7 +7,7 @@ hand-written reactive controller on the same held-out maps (``--task`` and
 training score). Prints each figure also as a ratio to the reactive controller
 measured in the same run.
 
-    .venv/bin/python bench/avoid_learning.py [--seeds 3 4 5] [--generations 50]
+    .venv/bin/python experiments/avoid_learning.py [--seeds 3 4 5] [--generations 50]
         [--config '{"problem_space_size": 16}'] [--payoff progress|spec] [--json]
         [--seed-file rules/track.rule --task track]
 
