@@ -33,23 +33,28 @@ Semantics (the places the dissertation leaves open):
   steps of its episode; while a sequence is pending the episode makes no new
   match. The rule's firing is counted once, on the step it is chosen.
 - **Random numbers**: each episode draws from its own generator (or, given one
-  generator, all episodes from it in ascending index). Per step, with the
-  ``random`` strategy, one uniform per deciding episode is drawn first and
-  serves the draw at whichever level fires; then a covering rule draws its
-  actions (one ``rng.integers`` per action variable, schema order).
+  generator, all episodes from it in ascending index). Per step, with a
+  strategy that draws (``random``), one uniform per deciding episode is drawn
+  first and serves the draw at whichever level fires; then a covering rule draws
+  its actions (one ``rng.integers`` per action variable, schema order).
+
+Conflict resolution is the configured :class:`~rulelang.resolution.Strategy`; a
+decision keeps its :class:`~rulelang.resolution.Pick` (the competing rules, the
+key that decided, the ties) and renders its reason from it.
 """
 
 from __future__ import annotations
 
 import enum
 from bisect import bisect_left, bisect_right
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from rulelang.ast import Action, Condition, Rule, Setting
-from rulelang.matcher import CompiledMatcher, Strategy, random_pick
+from rulelang.matcher import CompiledMatcher
+from rulelang.resolution import Pick, Strategy, lookup, rule_numbers
 from rulelang.schema import Schema
 
 __all__ = [
@@ -94,7 +99,8 @@ class CoverConfig:
 
 @dataclass(frozen=True, slots=True)
 class EngineConfig:
-    """Configuration of the inference engine; strings are accepted for the enums."""
+    """Configuration of the inference engine; names are accepted for the strategy (one of
+    :func:`rulelang.resolution.names`) and the frozen policy."""
 
     strategy: Strategy = Strategy.STRENGTH
     frozen_policy: FrozenPolicy = FrozenPolicy.RECURSION
@@ -102,7 +108,7 @@ class EngineConfig:
     cover: CoverConfig = field(default_factory=CoverConfig)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "strategy", Strategy(self.strategy))
+        object.__setattr__(self, "strategy", lookup(self.strategy))
         object.__setattr__(self, "frozen_policy", FrozenPolicy(self.frozen_policy))
         if self.max_depth < 0:
             raise ValueError("max_depth must be >= 0")
@@ -122,9 +128,11 @@ class Decision:
         rule: the acting rule (the new rule for ``cover``), or None.
         matching: indices of the current-set rules that match, ascending.
         action: every control variable's value on this step (defaults filled in).
-        reason: one line saying why.
+        note: what the source adds to the reason (the frozen state's answer; empty
+            for ``set``).
         strategy: the conflict-resolution strategy used.
-        tie: another match had the same strategy key; the winner won by order.
+        pick: the decision between the competing rules (``set``, ``partial``, ``r0``),
+            with the rules the winner tied with; None for ``cover`` and ``none``.
         r0_matching: indices of the R0 rules that match (``r0`` only).
         new_rule: the covering rule (``cover`` only); add it with :meth:`Engine.add_rules`.
     """
@@ -134,11 +142,28 @@ class Decision:
     rule: Rule | None
     matching: tuple[int, ...]
     action: Mapping[str, int]
-    reason: str
+    note: str
     strategy: Strategy
-    tie: bool = False
+    pick: Pick | None = None
     r0_matching: tuple[int, ...] = ()
     new_rule: Rule | None = None
+
+    @property
+    def tie(self) -> bool:
+        """Another candidate had the winner's key; the winner won by order."""
+        return self.pick is not None and bool(self.pick.tied)
+
+    @property
+    def reason(self) -> str:
+        """One line saying why: the note, then the pick's reason (tied rules by index)."""
+        return self.describe()
+
+    def describe(self, name: Callable[[Sequence[int]], str] = rule_numbers) -> str:
+        """:attr:`reason` with the tied rules named by ``name``."""
+        if self.pick is None or self.rule is None:
+            return self.note
+        why = self.pick.describe(self.rule, name)
+        return f"{self.note}; {why}" if self.note else why
 
 
 def make_cover_rule(
@@ -277,8 +302,8 @@ class Engine:
 
         Args:
             state: sensor readings by name (missing sensor: rules on it do not match).
-            rng: draws ``u`` for the random strategy and covering rules' actions.
-            u: the uniform number of the random strategy (drawn from ``rng`` if None).
+            rng: draws ``u`` for a strategy that draws and covering rules' actions.
+            u: the uniform number of a strategy that draws (from ``rng`` if None).
 
         Returns:
             The decision. A covering rule is returned in ``new_rule`` and is not
@@ -287,24 +312,20 @@ class Engine:
         Raises:
             ValueError: a random draw or covering is needed and no ``rng`` was given.
         """
-        strategy = self.config.strategy
-        if strategy is Strategy.RANDOM and u is None:
-            if rng is None:
-                raise ValueError("the random strategy needs an rng or u")
-            u = float(rng.random())
+        u = self._uniform(rng, u)
         matching = tuple(self._matcher.matching(state))
         if matching:
-            w = self._pick(self._matcher, state, u)
-            tie, why = self._explain_pick(self._rules, matching, w, u)
+            pick = self._pick(self._rules, self._matcher, matching, state, u)
+            rule = self._rules[pick.winner]
             return Decision(
                 "set",
-                w,
-                self._rules[w],
+                pick.winner,
+                rule,
                 matching,
-                self.action_of(self._rules[w]),
-                why,
-                strategy,
-                tie,
+                self.action_of(rule),
+                "",
+                self.config.strategy,
+                pick,
             )
         return self.frozen_decision(state, rng, u=u)
 
@@ -322,10 +343,7 @@ class Engine:
         matches (a batched matcher said so) may call it directly.
         """
         strategy = self.config.strategy
-        if strategy is Strategy.RANDOM and u is None:
-            if rng is None:
-                raise ValueError("the random strategy needs an rng or u")
-            u = float(rng.random())
+        u = self._uniform(rng, u)
         policy = self.config.frozen_policy
         if policy is FrozenPolicy.NONE:
             return Decision(
@@ -347,8 +365,8 @@ class Engine:
             if self.config.max_depth >= 1 and self.r0:
                 r0_matching = tuple(self._r0_matcher.matching(state))
                 if r0_matching:
-                    w = self._pick(self._r0_matcher, state, u)
-                    tie, why = self._explain_pick(self.r0, r0_matching, w, u)
+                    pick = self._pick(self.r0, self._r0_matcher, r0_matching, state, u)
+                    w = pick.winner
                     return Decision(
                         "r0",
                         w,
@@ -356,9 +374,9 @@ class Engine:
                         (),
                         self.action_of(self.r0[w]),
                         f"frozen state: subtask with R0 fired R0 rule {w} "
-                        f"(reintroduction candidate); {why}",
+                        "(reintroduction candidate)",
                         strategy,
-                        tie,
+                        pick,
                         r0_matching,
                     )
                 frozen_why += "; R0 is frozen too"
@@ -378,39 +396,30 @@ class Engine:
             new_rule=new,
         )
 
-    def _pick(self, matcher: CompiledMatcher, state: Mapping[str, int], u: float | None) -> int:
-        if self.config.strategy is Strategy.RANDOM:
-            assert u is not None
-            return matcher.pick_random(state, u)
-        return matcher.winner(state)
+    def _uniform(self, rng: np.random.Generator | None, u: float | None) -> float | None:
+        """``u``, or for a strategy that draws and no ``u`` one drawn from ``rng``."""
+        if u is not None or not self.config.strategy.draws:
+            return u
+        if rng is None:
+            raise ValueError(f"the {self.config.strategy} strategy needs an rng or u")
+        return float(rng.random())
 
-    def _key(self, rule: Rule) -> tuple[float, ...]:
-        if self.config.strategy is Strategy.SPECIFICITY:
-            return (len(rule.conditions), rule.strength)
-        return (rule.strength,)
-
-    def _explain_pick(
-        self, rules: Sequence[Rule], matching: Sequence[int], w: int, u: float | None
-    ) -> tuple[bool, str]:
-        r = rules[w]
-        n = len(matching)
+    def _pick(
+        self,
+        rules: Sequence[Rule],
+        matcher: CompiledMatcher,
+        matching: Sequence[int],
+        state: Mapping[str, int],
+        u: float | None,
+    ) -> Pick:
+        """The strategy's decision among ``matching`` (``rules`` compiled in ``matcher``)."""
         strategy = self.config.strategy
-        if strategy is Strategy.RANDOM:
-            return False, f"drawn proportional to strength among {n} matching (u={u:.4f})"
-        key = self._key(r)
-        others = [i for i in matching if i != w and self._key(rules[i]) == key]
-        if strategy is Strategy.SPECIFICITY:
-            why = (
-                f"most specific ({len(r.conditions)} condition"
-                f"{'' if len(r.conditions) == 1 else 's'}, strength {r.strength:g}) "
-                f"of {n} matching"
-            )
+        if strategy.draws:
+            assert u is not None
+            w = matcher.pick_random(state, u)
         else:
-            why = f"highest strength {r.strength:g} of {n} matching"
-        if others:
-            listed = ", ".join(str(i) for i in others[:5]) + (", …" if len(others) > 5 else "")
-            why += f"; tie with rule(s) {listed} broken by order"
-        return bool(others), why
+            w = matcher.winner(state)
+        return strategy.pick(rules, matching, w, u)
 
     def _partial(self, state: Mapping[str, int], u: float | None) -> Decision | None:
         """SAMUEL-style partial match: the rules with the most satisfied conditions."""
@@ -429,12 +438,8 @@ class Engine:
         rank = np.empty(len(self._rules), dtype=np.int64)
         rank[self._matcher.order] = np.arange(len(self._rules))
         cands.sort(key=lambda i: int(rank[i]))
-        if self.config.strategy is Strategy.RANDOM:
-            assert u is not None
-            w = cands[random_pick([self._rules[i].strength for i in cands], u)]
-        else:
-            w = cands[0]
-        tie, why = self._explain_pick(self._rules, cands, w, u)
+        strategy = self.config.strategy
+        w = strategy.among(self._rules, cands, u)
         r = self._rules[w]
         return Decision(
             "partial",
@@ -442,7 +447,7 @@ class Engine:
             r,
             (),
             self.action_of(r),
-            f"frozen state: partial match ({best} of {len(r.conditions)} conditions); {why}",
-            self.config.strategy,
-            tie,
+            f"frozen state: partial match ({best} of {len(r.conditions)} conditions)",
+            strategy,
+            strategy.pick(self._rules, cands, w, u),
         )

@@ -14,7 +14,8 @@ import numpy as np
 
 from rulelang.ast import Rule
 from rulelang.engine import Decision, Engine, FrozenPolicy
-from rulelang.matcher import JitTables, Strategy
+from rulelang.matcher import JitTables
+from rulelang.resolution import Strategy
 from rulelang.trace import Trace, TraceStep
 
 __all__ = ["BatchInference", "EpisodeRngs", "InferenceStats"]
@@ -268,77 +269,94 @@ class BatchInference:
         if x.shape != (b, len(self._names)):
             raise ValueError(f"states must have shape ({b}, {len(self._names)}), got {x.shape}")
         act = np.ones(b, dtype=bool) if active is None else np.asarray(active, dtype=bool)
-        if self._trace is None and self._simple:
-            tables = self._engine.matcher.jit_tables()
-            if tables is not None:
-                return self._step_jit(x, act, tables)
-        out = np.empty((b, self._default.size), dtype=np.int64)
-        out[:] = self._default
-        seq_info: tuple[int, int] | None = None
-        seq_entry = -1
-
-        pend = act & (self._pending >= 0) if self._n_pending else None
-        if pend is not None and pend.any():
-            eps = np.flatnonzero(pend)
-            e = self._pending[eps]
-            out[eps] = self._flat[self._offset[e] + self._pos[eps]]
-            if self._trace is not None:
-                seq_entry = int(e[0])
-                seq_info = (int(self._pos[0]) + 1, int(self._len[seq_entry]))
-            self._pos[eps] += 1
-            done = self._pos[eps] >= self._len[e]
-            self._pending[eps[done]] = -1
-            self._n_pending -= int(done.sum())
-
-        dec = np.flatnonzero(act if pend is None else act & ~pend)
-        decision: Decision | None = None
-        ent_trace = -1
-        if dec.size:
-            eng = self._engine
-            rnd = eng.config.strategy is Strategy.RANDOM
-            u = self._uniforms(dec) if rnd else None
-            sub = x[dec]
-            covers: list[tuple[int, Rule, int]] = []
-            if self._trace is not None:
-                ep0 = int(dec[0])
-                decision = self.episode_engine(ep0).decide(
-                    self._state(sub[0]), self._rng_of(ep0), u=_at(u, 0)
-                )
-                ent = np.array([self._entry_of(decision, covers, ep0)], dtype=np.int64)
-                ent_trace = int(ent[0])
-            else:
-                if rnd:
-                    assert u is not None
-                    win = eng.matcher.pick_random_batch(eng.matcher.match_mask_batch(sub), u)
-                else:
-                    win = eng.matcher.match_batch(sub)
-                ent = np.full(dec.size, -1, dtype=np.int64)
-                hit = win >= 0
-                ent[hit] = self._cur_entry[win[hit]]
-                if self._simple:
-                    miss = np.flatnonzero(~hit)
-                    ent[miss] = self._unmatched_entries(dec[miss].tolist(), sub[miss], covers)
-                else:
-                    # Episodes with covering rules of their own, and the frozen ones.
-                    own = (
-                        np.isin(dec, np.fromiter(self._ep_covers, np.int64))
-                        if self._ep_covers
-                        else None
-                    )
-                    slow = ~hit if own is None else (~hit | own)
-                    for k in np.flatnonzero(slow).tolist():
-                        ep = int(dec[k])
-                        d = self.episode_engine(ep).decide(
-                            self._state(sub[k]), self._rng_of(ep), u=_at(u, k)
-                        )
-                        ent[k] = self._entry_of(d, covers, ep)
-            fired, e = self._fire(dec, ent, covers, out)
-            if self._trace is not None and fired.any() and self._len[e[0]] > 1:
-                seq_info = (1, int(self._len[e[0]]))
-
-        if self._trace is not None and act[0]:
-            self._record(x[0], out[0], decision, ent_trace if decision else seq_entry, seq_info)
+        if self._trace is not None:
+            out = self._step_traced(x, act)
+        elif self._simple and (tables := self._engine.matcher.jit_tables()) is not None:
+            out = self._step_jit(x, act, tables)
+        else:
+            out = self._step_numpy(x, act)
         self._t += 1
+        return out
+
+    def _go_on(self, act: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Active episodes in the middle of a sequence perform its next action into ``out``;
+        returns the episodes that decide this step (active, no sequence pending)."""
+        pend = act & (self._pending >= 0) if self._n_pending else None
+        if pend is None or not pend.any():
+            return np.flatnonzero(act)
+        eps = np.flatnonzero(pend)
+        e = self._pending[eps]
+        out[eps] = self._flat[self._offset[e] + self._pos[eps]]
+        self._pos[eps] += 1
+        done = self._pos[eps] >= self._len[e]
+        self._pending[eps[done]] = -1
+        self._n_pending -= int(done.sum())
+        return np.flatnonzero(act & ~pend)
+
+    def _default_out(self) -> np.ndarray:
+        out = np.empty((self.n_episodes, self._default.size), dtype=np.int64)
+        out[:] = self._default
+        return out
+
+    def _step_numpy(self, x: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """:meth:`step` in numpy: one batched match for the deciding episodes, then the
+        covered or frozen ones one by one through :meth:`Engine.decide`."""
+        out = self._default_out()
+        dec = self._go_on(act, out)
+        if dec.size:
+            covers: list[tuple[int, Rule, int]] = []
+            ent = self._batch_entries(dec, x[dec], covers)
+            self._fire(dec, ent, covers, out)
+        return out
+
+    def _batch_entries(
+        self, dec: np.ndarray, sub: np.ndarray, covers: list[tuple[int, Rule, int]]
+    ) -> np.ndarray:
+        """The entry each deciding episode ``dec`` (states ``sub``) fires (-1: none)."""
+        matcher = self._engine.matcher
+        u = None
+        if self._engine.config.strategy.draws:
+            u = self._uniforms(dec)
+            win = matcher.pick_random_batch(matcher.match_mask_batch(sub), u)
+        else:
+            win = matcher.match_batch(sub)
+        ent = np.full(dec.size, -1, dtype=np.int64)
+        hit = win >= 0
+        ent[hit] = self._cur_entry[win[hit]]
+        if self._simple:
+            miss = np.flatnonzero(~hit)
+            ent[miss] = self._unmatched_entries(dec[miss].tolist(), sub[miss], covers)
+            return ent
+        # Episodes with covering rules of their own, and the frozen ones.
+        own = np.isin(dec, np.fromiter(self._ep_covers, np.int64)) if self._ep_covers else None
+        slow = ~hit if own is None else (~hit | own)
+        for k in np.flatnonzero(slow).tolist():
+            ep = int(dec[k])
+            d = self.episode_engine(ep).decide(self._state(sub[k]), self._rng_of(ep), u=_at(u, k))
+            ent[k] = self._entry_of(d, covers, ep)
+        return ent
+
+    def _step_traced(self, x: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """:meth:`step` of a traced single-episode run: :meth:`Engine.decide`, recorded."""
+        out = self._default_out()
+        seq_entry, seq_info = -1, None
+        if act[0] and self._pending[0] >= 0:
+            seq_entry = int(self._pending[0])
+            seq_info = (int(self._pos[0]) + 1, int(self._len[seq_entry]))
+        dec = self._go_on(act, out)
+        decision: Decision | None = None
+        if dec.size:
+            u = self._uniforms(dec) if self._engine.config.strategy.draws else None
+            covers: list[tuple[int, Rule, int]] = []
+            decision = self.episode_engine(0).decide(
+                self._state(x[0]), self._rng_of(0), u=_at(u, 0)
+            )
+            seq_entry = self._entry_of(decision, covers, 0)
+            fired, e = self._fire(dec, np.array([seq_entry], dtype=np.int64), covers, out)
+            if fired.any() and self._len[e[0]] > 1:
+                seq_info = (1, int(self._len[e[0]]))
+        if act[0]:
+            self._record(x[0], out[0], decision, seq_entry, seq_info)
         return out
 
     def _step_jit(self, x: np.ndarray, act: np.ndarray, tables: JitTables) -> np.ndarray:
@@ -371,7 +389,6 @@ class BatchInference:
             covers: list[tuple[int, Rule, int]] = []
             ent = self._unmatched_entries(eps_un.tolist(), x[eps_un], covers)
             self._fire(eps_un, ent, covers, out)
-        self._t += 1
         return out
 
     def _unmatched_entries(
@@ -436,7 +453,7 @@ class BatchInference:
         assert self._trace is not None
         state = tuple(zip(self._names, row.tolist(), strict=True))
         acts = tuple(zip(self._action_names, action.tolist(), strict=True))
-        strategy = self._engine.config.strategy.value
+        strategy = self._engine.config.strategy.name
         if d is None:  # a later step of a pending sequence
             k, n = seq if seq is not None else (0, 0)
             self._trace.append(

@@ -3,10 +3,11 @@
 :class:`CompiledMatcher` precomputes, for every sensor a rule conditions on, the
 "segments" of the value line on which the set of rules satisfied by that sensor
 is constant (cut at every ``lo`` and ``hi + 1`` of the rules' intervals). Each
-segment holds one row of bits — bit ``p`` for the rule at priority position
-``p`` — both as uint64 words (for numpy batches) and as one Python integer (for
-single states). A state's match set is the AND over sensors of the rows of the
-segments its readings fall in; the winner is the lowest set bit.
+segment holds one row of bits — bit ``p`` for the rule at position ``p`` of the
+strategy's priority order (:meth:`rulelang.resolution.Strategy.order`) — both as
+uint64 words (for numpy batches) and as one Python integer (for single states).
+A state's match set is the AND over sensors of the rows of the segments its
+readings fall in; the winner is the lowest set bit.
 
 Reading semantics, shared by the compiled and the reference matcher:
 
@@ -22,7 +23,6 @@ Reading semantics, shared by the compiled and the reference matcher:
 
 from __future__ import annotations
 
-import enum
 import os
 from bisect import bisect_right
 from collections.abc import Mapping, Sequence
@@ -30,6 +30,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from rulelang.ast import Rule
+from rulelang.resolution import Strategy, lookup, random_pick
 from rulelang.schema import Schema
 
 __all__ = [
@@ -38,7 +39,6 @@ __all__ = [
     "Strategy",
     "lowest_set_bit",
     "priority_order",
-    "random_pick",
     "reference_matching",
     "reference_winner",
 ]
@@ -48,62 +48,10 @@ __all__ = [
 _DENSE_LIMIT = 1 << 16
 
 
-class Strategy(enum.StrEnum):
-    """Conflict-resolution strategies (docs/design.md §3).
-
-    - ``STRENGTH``: the matching rule of highest strength; ties by original order.
-    - ``SPECIFICITY``: most conditions, then highest strength, then original order.
-    - ``RANDOM``: drawn among the matching rules with probability proportional to
-      strength (negative strengths count as 0; all zero → uniform), from a uniform
-      number ``u`` in [0, 1) supplied by the caller's generator (:func:`random_pick`).
-    """
-
-    STRENGTH = "strength"
-    SPECIFICITY = "specificity"
-    RANDOM = "random"
-
-
 def priority_order(rules: Sequence[Rule], strategy: Strategy | str) -> np.ndarray:
-    """Original indices of ``rules`` in priority order for ``strategy`` (a stable sort).
-
-    ``RANDOM`` keeps the original order: :func:`random_pick` walks the matches in it.
-    """
-    strategy = Strategy(strategy)
-    n = len(rules)
-    idx = list(range(n))
-    if strategy is Strategy.STRENGTH:
-        idx.sort(key=lambda i: -rules[i].strength)
-    elif strategy is Strategy.SPECIFICITY:
-        idx.sort(key=lambda i: (-len(rules[i].conditions), -rules[i].strength))
-    return np.asarray(idx, dtype=np.int64)
-
-
-def random_pick(weights: Sequence[float], u: float) -> int:
-    """Position in ``weights`` drawn proportionally to them from ``u`` in [0, 1).
-
-    Weights below 0 count as 0 and are divided by the largest (no overflow); when they
-    are all 0 every position is equally likely. The running sum is accumulated left
-    to right, exactly as ``np.cumsum`` does, so the batched draw
-    (:meth:`CompiledMatcher.pick_random_batch`) picks the same.
-    """
-    w = [x if x > 0.0 else 0.0 for x in weights]
-    if not w:
-        return -1
-    top = max(w)
-    if top > 0.0:  # scale to at most 1 so the running sum cannot overflow
-        w = [x / top for x in w]
-    total = 0.0
-    cum = []
-    for x in w:
-        total += x
-        cum.append(total)
-    if total > 0.0:
-        target = u * total
-        for k, c in enumerate(cum):
-            if c > target:
-                return k
-        return len(w) - 1
-    return min(int(u * len(w)), len(w) - 1)
+    """Original indices of ``rules`` in ``strategy``'s priority order
+    (:meth:`rulelang.resolution.Strategy.order`), as an int64 array."""
+    return np.asarray(lookup(strategy).order(rules), dtype=np.int64)
 
 
 def reference_matching(rules: Sequence[Rule], state: Mapping[str, int]) -> list[int]:
@@ -120,19 +68,15 @@ class ReferenceMatcher:
 
     def __init__(self, rules: Sequence[Rule], strategy: Strategy | str = Strategy.STRENGTH) -> None:
         self.rules = tuple(rules)
-        self.strategy = Strategy(strategy)
-        order = priority_order(self.rules, self.strategy).tolist()
-        self._sorted = [(i, self.rules[i]) for i in order]
+        self.strategy = lookup(strategy)
+        self._sorted = [(i, self.rules[i]) for i in self.strategy.order(self.rules)]
 
     def winner(self, state: Mapping[str, int], *, u: float | None = None) -> int:
-        """Index of the winning rule, or -1; ``RANDOM`` needs ``u`` (see :func:`random_pick`)."""
-        if self.strategy is Strategy.RANDOM:
-            if u is None:
-                raise ValueError("the random strategy needs a uniform number u")
+        """Index of the winning rule, or -1; a strategy that draws needs ``u``
+        (:meth:`rulelang.resolution.Strategy.among`)."""
+        if self.strategy.draws:
             matches = [i for i, r in self._sorted if _holds(r, state)]
-            if not matches:
-                return -1
-            return matches[random_pick([self.rules[i].strength for i in matches], u)]
+            return self.strategy.among(self.rules, matches, u)
         for i, r in self._sorted:
             if _holds(r, state):
                 return i
@@ -204,8 +148,9 @@ class CompiledMatcher:
     Args:
         rules: the rules; results are indices into this sequence.
         schema: gives the column order of batched states (``schema.sensor_names``).
-        order: a :class:`Strategy` (bits laid out in its :func:`priority_order`) or an
-            explicit permutation of ``range(len(rules))``, highest priority first.
+        order: a :class:`~rulelang.resolution.Strategy` or its name (bits laid out in
+            its :func:`priority_order`) or an explicit permutation of
+            ``range(len(rules))``, highest priority first.
 
     Raises:
         ValueError: a rule conditions on a sensor the schema does not have.
@@ -221,65 +166,32 @@ class CompiledMatcher:
         self.rules: tuple[Rule, ...] = tuple(rules)
         self.schema = schema
         n = len(self.rules)
-        if isinstance(order, str):
-            perm = priority_order(self.rules, order)
-        else:
-            perm = np.asarray(order, dtype=np.int64)
-            if sorted(perm.tolist()) != list(range(n)):
-                raise ValueError("order must be a permutation of the rule indices")
-        self.order: np.ndarray = perm
-        self._order_list: list[int] = perm.tolist()
+        self.order: np.ndarray = _permutation(self.rules, order)
+        self._order_list: list[int] = self.order.tolist()
         self.n_rules = n
         self.n_words = (n + 63) // 64
-        names = schema.sensor_names
-        col = {s: k for k, s in enumerate(names)}
-
-        # Effective interval per (rule in priority order, sensor): intersection of its conditions.
-        lo = np.full((n, len(names)), np.iinfo(np.int64).min, dtype=np.int64)
-        hi = np.full((n, len(names)), np.iinfo(np.int64).max, dtype=np.int64)
-        constrained = np.zeros((n, len(names)), dtype=bool)
-        ps: list[int] = []
-        ks: list[int] = []
-        los: list[int] = []
-        his: list[int] = []
-        for p, i in enumerate(self._order_list):
-            for c in self.rules[i].conditions:
-                k = col.get(c.sensor)
-                if k is None:
-                    raise ValueError(f"rule {i} conditions on unknown sensor {c.sensor!r}")
-                ps.append(p)
-                ks.append(k)
-                los.append(c.lo)
-                his.append(c.hi)
-        if ps:
-            where = (np.asarray(ps, dtype=np.intp), np.asarray(ks, dtype=np.intp))
-            constrained[where] = True
-            np.maximum.at(lo, where, np.asarray(los, dtype=np.int64))
-            np.minimum.at(hi, where, np.asarray(his, dtype=np.int64))
+        lo, hi, constrained = _intervals(self.rules, self._order_list, schema.sensor_names)
         self._strength_prio = np.array(
             [max(self.rules[i].strength, 0.0) for i in self._order_list], dtype=np.float64
         )
-
-        self._cols: list[int] = []  # constrained columns, in schema order
-        self._points: list[np.ndarray] = []
-        row_blocks: list[np.ndarray] = []
-        self._row_base: list[int] = []
         # single-state tables (Python ints), made on first use: batched runs never need them
         self._py_tables: list[tuple[str, dict[int, int], list[int], list[int]]] | None = None
+        self._build_segments(lo, hi, constrained)
+        self._build_dense()
+
+    def _build_segments(self, lo: np.ndarray, hi: np.ndarray, constrained: np.ndarray) -> None:
+        """Per constrained sensor its cut points and one bit row per segment, stacked."""
+        n = self.n_rules
+        self._cols: list[int] = []  # constrained columns, in schema order
+        self._points: list[np.ndarray] = []
+        self._row_base: list[int] = []
+        row_blocks: list[np.ndarray] = []
         base = 0
-        for k in range(len(names)):
+        for k in range(constrained.shape[1]):
             ck = constrained[:, k]
             if not ck.any():
                 continue
-            nonempty = ck & (lo[:, k] <= hi[:, k])
-            pts = np.unique(np.concatenate([lo[nonempty, k], hi[nonempty, k] + 1]))
-            if pts.size == 0:  # every constraint on this sensor is empty
-                pts = np.zeros(1, dtype=np.int64)
-            reps = np.concatenate([[pts[0] - 1], pts])  # one value inside each segment
-            sat = (~ck)[None, :] | (
-                (lo[:, k][None, :] <= reps[:, None]) & (reps[:, None] <= hi[:, k][None, :])
-            )
-            words = _pack(sat, self.n_words)
+            pts, words = _segment_rows(lo[:, k], hi[:, k], ck, self.n_words)
             self._cols.append(k)
             self._points.append(pts)
             self._row_base.append(base)
@@ -296,8 +208,7 @@ class CompiledMatcher:
         self._all_int = (1 << n) - 1
         self._all_words = _pack(np.ones((1, n), dtype=bool), self.n_words)[0]
         self._cols_arr = np.asarray(self._cols, dtype=np.int64)
-        self._all_cols = self._cols == list(range(len(names)))
-        self._build_dense()
+        self._all_cols = self._cols == list(range(constrained.shape[1]))
 
     def _build_dense(self) -> None:
         """Flat lookup table value -> global row, used when every span is small."""
@@ -431,7 +342,8 @@ class CompiledMatcher:
         return out
 
     def pick_random_batch(self, masks: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Strength-proportional draw among each row's matches (:func:`random_pick`); -1 if none.
+        """Strength-proportional draw among each row's matches, in priority order
+        (:func:`rulelang.resolution.random_pick`); -1 if none.
 
         The matches of each row are packed left into a (B, K) array, K the largest
         match count, so the running sums are exactly those of the one-state draw.
@@ -537,6 +449,66 @@ class CompiledMatcher:
             return -1
         k = random_pick([float(self._strength_prio[p]) for p in pos], u)
         return self._order_list[pos[k]]
+
+
+def _permutation(rules: Sequence[Rule], order: Strategy | str | Sequence[int]) -> np.ndarray:
+    """A strategy's priority order of ``rules``, or an explicit permutation checked."""
+    if isinstance(order, (str, Strategy)):
+        return priority_order(rules, order)
+    perm = np.asarray(order, dtype=np.int64)
+    if sorted(perm.tolist()) != list(range(len(rules))):
+        raise ValueError("order must be a permutation of the rule indices")
+    return perm
+
+
+def _intervals(
+    rules: Sequence[Rule], order: Sequence[int], sensors: Sequence[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Effective interval per (rule in priority order, sensor), the intersection of its
+    conditions (int64 extremes where it has none), and whether it has any.
+
+    Raises:
+        ValueError: a rule conditions on a sensor not in ``sensors``.
+    """
+    n = len(order)
+    col = {s: k for k, s in enumerate(sensors)}
+    lo = np.full((n, len(sensors)), np.iinfo(np.int64).min, dtype=np.int64)
+    hi = np.full((n, len(sensors)), np.iinfo(np.int64).max, dtype=np.int64)
+    constrained = np.zeros((n, len(sensors)), dtype=bool)
+    ps: list[int] = []
+    ks: list[int] = []
+    los: list[int] = []
+    his: list[int] = []
+    for p, i in enumerate(order):
+        for c in rules[i].conditions:
+            k = col.get(c.sensor)
+            if k is None:
+                raise ValueError(f"rule {i} conditions on unknown sensor {c.sensor!r}")
+            ps.append(p)
+            ks.append(k)
+            los.append(c.lo)
+            his.append(c.hi)
+    if ps:
+        where = (np.asarray(ps, dtype=np.intp), np.asarray(ks, dtype=np.intp))
+        constrained[where] = True
+        np.maximum.at(lo, where, np.asarray(los, dtype=np.int64))
+        np.minimum.at(hi, where, np.asarray(his, dtype=np.int64))
+    return lo, hi, constrained
+
+
+def _segment_rows(
+    lo: np.ndarray, hi: np.ndarray, ck: np.ndarray, n_words: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """One sensor's cut points (every ``lo`` and ``hi + 1`` of its non-empty intervals)
+    and, per segment, the bit row of the rules it satisfies (those not constraining it
+    included)."""
+    nonempty = ck & (lo <= hi)
+    pts = np.unique(np.concatenate([lo[nonempty], hi[nonempty] + 1]))
+    if pts.size == 0:  # every constraint on this sensor is empty
+        pts = np.zeros(1, dtype=np.int64)
+    reps = np.concatenate([[pts[0] - 1], pts])  # one value inside each segment
+    sat = (~ck)[None, :] | ((lo[None, :] <= reps[:, None]) & (reps[:, None] <= hi[None, :]))
+    return pts, _pack(sat, n_words)
 
 
 def _pack(bits: np.ndarray, n_words: int) -> np.ndarray:

@@ -27,7 +27,7 @@ import numpy as np
 
 from rulelang.ast import Action, Condition, Rule, Setting, natural_key
 from rulelang.engine import EngineConfig, FrozenPolicy
-from rulelang.matcher import Strategy
+from rulelang.resolution import Strategy
 from rulelang.schema import Schema
 
 __all__ = ["CoverBuilder", "StackedRules", "supported"]

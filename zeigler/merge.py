@@ -3,7 +3,9 @@
 The dissertation (sections 3.4.5 and 4.2.3) merges the best-so-far rule sets
 of the species *state by state*: the representatives act together on the
 combined task, and at each visited state the rule each of them would fire is
-looked at.
+looked at. The rule that fires is the conflict-resolution strategy's choice
+(:mod:`rulelang.resolution`; the strength strategy unless another order is
+given), as in the inference engine.
 
 * **equal** — both fire and their actions do not contradict (every control
   variable either is set to the same value by both, or by only one of them):
@@ -53,6 +55,8 @@ from typing import Literal
 import numpy as np
 
 from rulelang.ast import Action, Condition, Header, Rule, RuleSet, Setting, conjoin_conditions
+from rulelang.matcher import reference_winner
+from rulelang.resolution import Strategy, lookup
 
 __all__ = [
     "MergeError",
@@ -248,30 +252,42 @@ def merge_rules(
     return MergedRule(Rule(conditions, actions, credit), credit, kind, sources, n, m)
 
 
-def firing_index(rules: Sequence[Rule], state: Mapping[str, int]) -> int | None:
-    """Index of the rule that fires at ``state``: the matching rule of highest strength.
-
-    Ties go to the earlier rule (docs/design.md §3's stable order); ``None`` when no rule matches.
-    """
-    best: int | None = None
-    readings = state if isinstance(state, dict) else dict(state)
-    for i, r in enumerate(rules):
-        if r.matches(readings) and (best is None or r.strength > rules[best].strength):
-            best = i
-    return best
+def _order_strategy(strategy: Strategy | str) -> Strategy:
+    """The strategy the representatives fire by; merging needs one that is an order."""
+    s = lookup(strategy)
+    if s.draws:
+        raise ValueError(f"merging needs a strategy that is an order, not {s.name!r} (a draw)")
+    return s
 
 
-def acting_rules(rules: Sequence[Rule], states: np.ndarray, sensors: Sequence[str]) -> np.ndarray:
+def firing_index(
+    rules: Sequence[Rule], state: Mapping[str, int], strategy: Strategy | str = Strategy.STRENGTH
+) -> int | None:
+    """Index of the rule that fires at ``state`` under ``strategy`` (docs/design.md §3: by
+    default the matching rule of highest strength, ties to the earlier rule); ``None``
+    when no rule matches."""
+    best = reference_winner(rules, state, _order_strategy(strategy))
+    return None if best < 0 else best
+
+
+def acting_rules(
+    rules: Sequence[Rule],
+    states: np.ndarray,
+    sensors: Sequence[str],
+    strategy: Strategy | str = Strategy.STRENGTH,
+) -> np.ndarray:
     """Vectorised :func:`firing_index` over a batch of states.
 
     Args:
         rules: the rule set.
         states: ``(n, len(sensors))`` integer array, columns in ``sensors`` order.
         sensors: the column names.
+        strategy: the conflict resolution the rules fire by (an order, not a draw).
 
     Returns:
         ``(n,)`` int array: the firing rule's index, or -1 where none matches.
     """
+    order = np.asarray(_order_strategy(strategy).order(rules), dtype=np.int64)
     n = states.shape[0]
     if not rules:
         return np.full(n, -1, dtype=np.int64)
@@ -288,8 +304,6 @@ def acting_rules(rules: Sequence[Rule], states: np.ndarray, sensors: Sequence[st
                 lo[i, j], hi[i, j] = c.lo, c.hi
     s = states.astype(np.int64)[:, None, :]
     match = np.all((lo[None] <= s) & (s <= hi[None]), axis=2) & ~never[None]
-    # Highest strength first, ties by rule order (stable sort).
-    order = np.argsort(-np.array([r.strength for r in rules]), kind="stable")
     m = match[:, order]
     first = np.argmax(m, axis=1)
     return np.where(m.any(axis=1), order[first], -1)
@@ -303,11 +317,13 @@ class _Acc:
 
 
 def merge_on_states(
-    representatives: Sequence[Representative], states: Iterable[Mapping[str, int]]
+    representatives: Sequence[Representative],
+    states: Iterable[Mapping[str, int]],
+    strategy: Strategy | str = Strategy.STRENGTH,
 ) -> MergedSet:
     """Merge the representatives over the visited states (design.md §6; more species fold left).
 
-    For each state the rule each representative fires is found
+    For each state the rule each representative fires under ``strategy`` is found
     (:func:`firing_index`); the acting rules are folded left with
     :func:`merge_rules` (one side silent: the other side's rule as it is). Each
     distinct result becomes one rule of the merged set; identical merged rules
@@ -327,7 +343,7 @@ def merge_on_states(
     pair_cache: dict[tuple[int, ...], MergedRule | None] = {}
     silent = 0
     states = list(states)
-    for t, idx in enumerate(_acting_indices(representatives, states)):
+    for t, idx in enumerate(_acting_indices(representatives, states, strategy)):
         merged = pair_cache.get(idx)
         if merged is None and idx not in pair_cache:
             merged = fold_rules(representatives, idx)
@@ -357,7 +373,9 @@ def merge_on_states(
 
 
 def _acting_indices(
-    representatives: Sequence[Representative], states: Sequence[Mapping[str, int]]
+    representatives: Sequence[Representative],
+    states: Sequence[Mapping[str, int]],
+    strategy: Strategy | str,
 ) -> list[tuple[int, ...]]:
     """Per state, the index of the rule each representative fires there (-1: none).
 
@@ -370,11 +388,16 @@ def _acting_indices(
     names = set(sensors)
     if any(s.keys() != names for s in states):
         return [
-            tuple(-1 if (i := firing_index(r.rules, s)) is None else i for r in representatives)
+            tuple(
+                -1 if (i := firing_index(r.rules, s, strategy)) is None else i
+                for r in representatives
+            )
             for s in states
         ]
     table = np.array([[s[k] for k in sensors] for s in states], dtype=np.int64)
-    cols = np.stack([acting_rules(r.rules, table, sensors) for r in representatives], axis=1)
+    cols = np.stack(
+        [acting_rules(r.rules, table, sensors, strategy) for r in representatives], axis=1
+    )
     return [tuple(int(v) for v in row) for row in cols.tolist()]
 
 
@@ -405,7 +428,11 @@ def fold_rules(representatives: Sequence[Representative], idx: Sequence[int]) ->
     return left
 
 
-def joint_order(merged: MergedSet, representatives: Sequence[Representative]) -> MergedSet:
+def joint_order(
+    merged: MergedSet,
+    representatives: Sequence[Representative],
+    strategy: Strategy | str = Strategy.STRENGTH,
+) -> MergedSet:
     """The merged set ordered and strengthened so the engine acts as the species did together.
 
     With strength = credit, the inference engine's conflict resolution (highest
@@ -415,15 +442,17 @@ def joint_order(merged: MergedSet, representatives: Sequence[Representative]) ->
     keeps every rule's credit (:attr:`MergedRule.credit`) but orders the rules
     lexicographically by the firing rank of their source rule in each
     representative, in species order (a species without a source rule in the
-    merged rule ranks after all of its rules), and gives them strengths
+    merged rule ranks after all of its rules; the ranks are ``strategy``'s order, the one
+    the representatives fire by), and gives them strengths
     ``1 - k/n`` (k = position, n = number of rules; 4 decimals). Then at any state
     whose combination of firing rules was visited, the first matching merged rule
     is exactly that combination's merge — the merged set acts like the
     representatives acting together (:class:`zeigler.coevolve.JointController`).
     """
+    firing = _order_strategy(strategy)
     ranks: list[dict[int, int]] = []
     for rep in representatives:
-        order = sorted(range(len(rep.rules)), key=lambda i: -rep.rules[i].strength)
+        order = firing.order(rep.rules)
         ranks.append({rep.keys[i]: k for k, i in enumerate(order)})
 
     def key(m: MergedRule) -> tuple[int, ...]:

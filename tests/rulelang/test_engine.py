@@ -20,7 +20,7 @@ from rulelang.engine import (
     make_cover_rule,
 )
 from rulelang.inference import BatchInference
-from rulelang.matcher import Strategy
+from rulelang.resolution import Strategy, registered
 from rulelang.schema import Domain, Schema, Variable
 
 SCHEMA = Schema(
@@ -319,7 +319,7 @@ def engines(draw: st.DrawFn) -> tuple[Schema, list[Rule], list[Rule], EngineConf
         rules = _numpy_rules(schema, g, draw(st.integers(0, 12)), 0.8)
         r0 = _numpy_rules(schema, g, draw(st.integers(1, 6)), 0.4)
     cfg = EngineConfig(
-        strategy=draw(st.sampled_from(list(Strategy))),
+        strategy=draw(st.sampled_from(registered())),
         frozen_policy=draw(st.sampled_from(list(FrozenPolicy))),
         max_depth=draw(st.integers(0, 2)),
         cover=CoverConfig(window=draw(st.integers(0, 1))),
@@ -396,7 +396,7 @@ def test_decide_and_batch_inference_agree_decision_for_decision(case: Any, seed:
         active = g_states.random(b) < 0.8
         out = run.step(x, active)
         dec = np.flatnonzero(active)
-        us = g_mirror.random(dec.size) if cfg.strategy is Strategy.RANDOM and dec.size else None
+        us = g_mirror.random(dec.size) if cfg.strategy.draws and dec.size else None
         step_covers: list[tuple[int, Rule]] = []
         for k, p in enumerate(dec.tolist()):
             state = dict(zip(schema.sensor_names, x[p].tolist(), strict=True))

@@ -17,13 +17,12 @@ from rulelang.ast import Action, Condition, Rule, Setting
 from rulelang.matcher import (
     CompiledMatcher,
     ReferenceMatcher,
-    Strategy,
     lowest_set_bit,
     priority_order,
-    random_pick,
     reference_matching,
     reference_winner,
 )
+from rulelang.resolution import Strategy, random_pick, registered
 from rulelang.schema import Domain, Schema, Variable
 
 ACTIONS = (
@@ -98,10 +97,11 @@ def as_array(schema: Schema, states: list[dict[str, int]]) -> np.ndarray:
     return np.array([[s[n] for n in schema.sensor_names] for s in states], dtype=np.int64)
 
 
-STRATEGIES = [Strategy.STRENGTH, Strategy.SPECIFICITY]
+#: the registered strategies that are orders (the random one has its own tests)
+STRATEGIES = [s for s in registered() if not s.draws]
 
 
-@pytest.mark.parametrize("strategy", STRATEGIES, ids=lambda s: s.value)
+@pytest.mark.parametrize("strategy", STRATEGIES, ids=lambda s: s.name)
 @settings(max_examples=150, deadline=None)
 @given(case=cases())
 def test_compiled_agrees_with_reference(strategy: Strategy, case: Any) -> None:

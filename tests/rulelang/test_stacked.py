@@ -15,7 +15,8 @@ from rulelang import _jit
 from rulelang.ast import Action, Condition, Rule, Setting
 from rulelang.engine import CoverConfig, Engine, EngineConfig, FrozenPolicy, make_cover_rule
 from rulelang.inference import BatchInference
-from rulelang.matcher import CompiledMatcher, Strategy
+from rulelang.matcher import CompiledMatcher
+from rulelang.resolution import Strategy
 from rulelang.schema import Domain, Schema, Variable
 from rulelang.stacked import CoverBuilder, StackedRules, supported
 from tests.rulelang.test_engine import _random_states, engines

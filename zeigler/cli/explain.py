@@ -4,7 +4,10 @@ Each state is decided by :meth:`rulelang.engine.Engine.decide` — the engine
 evolution runs — with frozen policy ``none``: a state no rule matches is
 reported as such (no R0 subtask, no covering). A sensor missing from a state
 makes every rule that conditions on it fail to match; rules that do not
-mention it are unaffected.
+mention it are unaffected. The reason printed is rendered from the decision's
+:class:`~rulelang.resolution.Pick`, the rules the winner tied with named by
+their lines in the file; the ``--strategy`` choices are the registered ones
+(:mod:`rulelang.resolution`).
 """
 
 from __future__ import annotations
@@ -22,8 +25,8 @@ from rulelang.ast import Rule, RuleSet
 from rulelang.engine import Decision, Engine, EngineConfig, FrozenPolicy
 from rulelang.errors import SourceError, ZeiglerError, clip
 from rulelang.limits import MAX_INT_DIGITS
-from rulelang.matcher import Strategy
 from rulelang.parser import parse, read_text
+from rulelang.resolution import Strategy, lookup, names
 from rulelang.schema import Schema
 from zeigler.jsonload import JSONInputError, loads
 from zeigler.robot_schema import robot_schema
@@ -62,8 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--strategy",
-        choices=[s.value for s in Strategy],
-        default=Strategy.STRENGTH.value,
+        choices=names(),
+        default=Strategy.STRENGTH.name,
         help="conflict resolution (default: strength)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed for --strategy random")
@@ -209,14 +212,14 @@ def explain_states(
 ) -> list[Decision]:
     """One decision per state by the evolution's engine, frozen policy ``none``.
 
-    With the random strategy one uniform number is drawn per state, in order, from
+    With a strategy that draws one uniform number is drawn per state, in order, from
     ``np.random.default_rng(seed)`` (as :class:`~rulelang.inference.BatchInference` does
     for one step over all states).
     """
     engine = Engine(
         rule_set.rules,
         schema,
-        config=EngineConfig(strategy=Strategy(strategy), frozen_policy=FrozenPolicy.NONE),
+        config=EngineConfig(strategy=lookup(strategy), frozen_policy=FrozenPolicy.NONE),
     )
     rng = np.random.default_rng(seed)
     return [engine.decide(s, rng) for s in states]
@@ -224,13 +227,6 @@ def explain_states(
 
 def _line(rule: Rule | None) -> int | None:
     return rule.span.line if rule is not None and rule.span is not None else None
-
-
-def _key(rule: Rule, strategy: Strategy) -> tuple[float, ...]:
-    """What conflict resolution compares (design.md §3): strength, or specificity then strength."""
-    if strategy is Strategy.SPECIFICITY:
-        return (len(rule.conditions), rule.strength)
-    return (rule.strength,)
 
 
 def rules_at(lines: Sequence[int | None]) -> str:
@@ -242,22 +238,10 @@ def rules_at(lines: Sequence[int | None]) -> str:
     return f"rules at lines {', '.join(shown)}{more}"
 
 
-#: How the engine ends a reason with a tie; it names rules by 0-based index.
-_TIE = "; tie with rule(s) "
-
-
 def reason(d: Decision, rules: Sequence[Rule]) -> str:
-    """The engine's reason for ``d``, its tie naming the tied rules by line number."""
-    if not d.tie or d.rule is None:
-        return d.reason
-    key = _key(d.rule, d.strategy)
-    tied = [
-        _line(rules[i]) for i in d.matching if i != d.winner and _key(rules[i], d.strategy) == key
-    ]
-    base = d.reason.split(_TIE, 1)[0]
-    if not tied:
-        return base
-    return f"{base}; tie with {rules_at(tied)} broken by order"
+    """The engine's reason for ``d`` (:meth:`~rulelang.engine.Decision.describe`), the
+    rules the winner tied with named by line number."""
+    return d.describe(lambda tied: rules_at([_line(rules[i]) for i in tied]))
 
 
 def _rule_text(rule: Rule, lines: Sequence[str]) -> str:
@@ -274,7 +258,7 @@ def _as_json(
     return {
         "n": k,
         "state": dict(state),
-        "strategy": d.strategy.value,
+        "strategy": d.strategy.name,
         "winner": d.winner if d.winner >= 0 else None,
         "winner_line": _line(d.rule),
         "strength": d.rule.strength if d.rule is not None else None,
