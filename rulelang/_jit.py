@@ -509,39 +509,11 @@ def _fire(
 
 
 @_njit_inline
-def decide(
-    x: np.ndarray,
-    b: int,
-    out: np.ndarray,
-    ob: int,
-    tables: tuple,
-    acts: tuple,
-    groups: tuple,
-    eps: tuple,
-    covers: tuple,
-    g: np.ndarray,
-) -> int:
-    """Episode ``b``'s action for state ``x[b]`` into ``out[ob]``, with the firing counts;
-    :data:`NEEDS_COVER` when it is a new covering rule (``out`` untouched)."""
-    t_rule_off, t_rules, order, t_col_off, t_row_base, t_words = tables[:6]
-    c_col, c_vmin, c_vmax_off, c_lut_off, lut, rows, t_strength = tables[6:]
-    u_act_off, u_act_len, act_rows, default = acts
-    g_table, g_r0, g_r0_base = groups[0], groups[1], groups[3]
-    ep_group, ep_pend, ep_pos, total, ep_fire_base, set_fire, r0_fired, ep_cov_head = eps[:8]
-    cv_lo, cv_hi, cv_next, cv_act, cv_fire = covers[:5]
-    n_a = act_rows.shape[1]
-    u = ep_pend[b]
-    if u >= 0:  # the rest of a sequence
-        row = u_act_off[u] + ep_pos[b]
-        for a in range(n_a):
-            out[ob, a] = act_rows[row, a]
-        ep_pos[b] += 1
-        if ep_pos[b] >= u_act_len[u]:
-            ep_pend[b] = -1
-        return DECIDED
-    grp = ep_group[b]
-    t = g_table[grp]
-    w = table_match(
+def _match(t: int, x: np.ndarray, b: int, tables: tuple, g: np.ndarray) -> int:
+    """:func:`table_match` of table ``t`` for state ``x[b]``, from the stacked tables."""
+    t_rule_off, _t_rules, order, t_col_off, t_row_base, t_words = tables[:6]
+    c_col, c_vmin, c_vmax_off, c_lut_off, lut, rows = tables[6:12]
+    return table_match(
         t,
         x,
         b,
@@ -558,18 +530,44 @@ def decide(
         rows,
         g,
     )
-    # A matching rule of strength >= 0 outranks every covering rule (strength 0, made
-    # later); one of negative strength fires only if none of the episode's covers match.
-    if w >= 0 and (t_strength[t_rule_off[t] + w] >= 0.0 or ep_cov_head[b] < 0):
-        set_fire[ep_fire_base[b] + w] += 1
-        total[b] += 1
-        _fire(t_rules[t_rule_off[t] + w], b, out, ob, acts, eps)
-        return DECIDED
+
+
+@_njit_inline
+def _go_on(b: int, out: np.ndarray, ob: int, acts: tuple, eps: tuple) -> None:
+    """The next action of episode ``b``'s pending sequence into ``out[ob]``."""
+    u_act_off, u_act_len, act_rows = acts[0], acts[1], acts[2]
+    ep_pend, ep_pos = eps[1], eps[2]
+    u = ep_pend[b]
+    row = u_act_off[u] + ep_pos[b]
+    for a in range(act_rows.shape[1]):
+        out[ob, a] = act_rows[row, a]
+    ep_pos[b] += 1
+    if ep_pos[b] >= u_act_len[u]:
+        ep_pend[b] = -1
+
+
+@_njit_inline
+def _fire_set(
+    t: int, w: int, b: int, out: np.ndarray, ob: int, tables: tuple, acts: tuple, eps: tuple
+) -> None:
+    """Fire rule ``w`` of table ``t`` (the episode's rule set) and count it."""
+    t_rule_off, t_rules = tables[0], tables[1]
+    total, ep_fire_base, set_fire = eps[3], eps[4], eps[5]
+    set_fire[ep_fire_base[b] + w] += 1
+    total[b] += 1
+    _fire(t_rules[t_rule_off[t] + w], b, out, ob, acts, eps)
+
+
+@_njit_inline
+def _own_cover(x: np.ndarray, b: int, out: np.ndarray, ob: int, eps: tuple, covers: tuple) -> bool:
+    """Fire episode ``b``'s first covering rule (creation order) that matches ``x[b]``;
+    False when none does."""
+    total, ep_cov_head = eps[3], eps[7]
+    cv_lo, cv_hi, cv_next, cv_act, cv_fire = covers[:5]
     c = ep_cov_head[b]
-    n_s = cv_lo.shape[1]
     while c >= 0:
         ok = True
-        for k in range(n_s):
+        for k in range(cv_lo.shape[1]):
             v = x[b, k]
             if v < cv_lo[c, k] or v > cv_hi[c, k]:
                 ok = False
@@ -577,44 +575,80 @@ def decide(
         if ok:
             cv_fire[c] += 1
             total[b] += 1
-            for a in range(n_a):
+            for a in range(cv_act.shape[1]):
                 out[ob, a] = cv_act[c, a]
-            return DECIDED
+            return True
         c = cv_next[c]
-    if w >= 0:  # negative strength, and no cover matches
-        set_fire[ep_fire_base[b] + w] += 1
-        total[b] += 1
-        _fire(t_rules[t_rule_off[t] + w], b, out, ob, acts, eps)
-        return DECIDED
+    return False
+
+
+@_njit_inline
+def _frozen(
+    x: np.ndarray,
+    b: int,
+    out: np.ndarray,
+    ob: int,
+    tables: tuple,
+    acts: tuple,
+    groups: tuple,
+    eps: tuple,
+    g: np.ndarray,
+) -> int:
+    """The frozen-state answer of episode ``b``: nothing (the default action), an R0 rule
+    (the subtask), or :data:`NEEDS_COVER`."""
+    t_rule_off, t_rules = tables[0], tables[1]
+    g_r0, g_r0_base = groups[1], groups[3]
+    grp = eps[0][b]
+    total, r0_fired = eps[3], eps[6]
     r0 = g_r0[grp]
     if r0 == FROZEN_NOTHING:
-        for a in range(n_a):
+        default = acts[3]
+        for a in range(default.shape[0]):
             out[ob, a] = default[a]
         return DECIDED
     if r0 >= 0:
-        w = table_match(
-            r0,
-            x,
-            b,
-            t_rule_off,
-            order,
-            t_col_off,
-            t_row_base,
-            t_words,
-            c_col,
-            c_vmin,
-            c_vmax_off,
-            c_lut_off,
-            lut,
-            rows,
-            g,
-        )
+        w = _match(r0, x, b, tables, g)
         if w >= 0:
             r0_fired[g_r0_base[grp] + w] = True
             total[b] += 1
             _fire(t_rules[t_rule_off[r0] + w], b, out, ob, acts, eps)
             return DECIDED
     return NEEDS_COVER
+
+
+@_njit_inline
+def decide(
+    x: np.ndarray,
+    b: int,
+    out: np.ndarray,
+    ob: int,
+    tables: tuple,
+    acts: tuple,
+    groups: tuple,
+    eps: tuple,
+    covers: tuple,
+    g: np.ndarray,
+) -> int:
+    """Episode ``b``'s action for state ``x[b]`` into ``out[ob]``, with the firing counts;
+    :data:`NEEDS_COVER` when it is a new covering rule (``out`` untouched)."""
+    t_rule_off, t_strength = tables[0], tables[12]
+    ep_group, ep_pend, ep_cov_head = eps[0], eps[1], eps[7]
+    if ep_pend[b] >= 0:  # the rest of a sequence
+        _go_on(b, out, ob, acts, eps)
+        return DECIDED
+    t = groups[0][ep_group[b]]
+    w = _match(t, x, b, tables, g)
+    # A matching rule of strength >= 0 outranks every covering rule (strength 0, made
+    # later); one of negative strength fires only if none of the episode's covers match.
+    if w >= 0 and (t_strength[t_rule_off[t] + w] >= 0.0 or ep_cov_head[b] < 0):
+        _fire_set(t, w, b, out, ob, tables, acts, eps)
+        return DECIDED
+    if _own_cover(x, b, out, ob, eps, covers):
+        return DECIDED
+    if w >= 0:  # negative strength, and no cover matches
+        _fire_set(t, w, b, out, ob, tables, acts, eps)
+        return DECIDED
+    return _frozen(x, b, out, ob, tables, acts, groups, eps, g)
 
 
 @_njit_inline

@@ -68,169 +68,27 @@ class StackedRules:
         when they do not apply: an unsupported configuration, a rule naming a sensor or
         control variable the schema lacks (the engine reports it), or a sensor whose
         cut points span more than the dense lookup's limit."""
-        from rulelang import _jit
-
         if not all(supported(cfg) for _, _, cfg in groups):
             return None
-        col = {s: k for k, s in enumerate(schema.sensor_names)}
-        act_col = {a: k for k, a in enumerate(schema.action_names)}
-        n_s, n_a = len(col), len(act_col)
-        # A rule's body (its conditions and actions) is laid out once for all the rules
-        # that share its condition and action tuples: the edits of one incumbent share
-        # them (a new strength makes a new rule, not new tuples).
-        body_of: dict[tuple[int, int], int] = {}
-        cond_off = [0]
-        cond_col: list[int] = []
-        cond_lo: list[int] = []
-        cond_hi: list[int] = []
-        act_off: list[int] = []
-        act_len: list[int] = []
-        act_rows: list[list[int]] = []
-        keep: list[object] = []  # the tuples whose ids are keys, alive while building
-
-        def rule_id(r: Rule) -> int:
-            key = (id(r.conditions), id(r.actions))
-            u = body_of.get(key)
-            if u is not None:
-                return u
-            u = body_of[key] = len(act_off)
-            keep.append((r.conditions, r.actions))
-            for c in r.conditions:
-                cond_col.append(col[c.sensor])
-                cond_lo.append(c.lo)
-                cond_hi.append(c.hi)
-            cond_off.append(len(cond_col))
-            act_off.append(len(act_rows))
-            act_len.append(max(len(r.actions), 1))
-            for k in range(max(len(r.actions), 1)):
-                row = [0] * n_a
-                if k < len(r.actions):
-                    for s in r.actions[k].settings:
-                        row[act_col[s.variable]] = s.value
-                act_rows.append(row)
-            return u
-
-        table_of: dict[tuple[int, ...], int] = {}
-        table_rules: list[list[int]] = []
-        table_strength: list[float] = []
-
-        def table_id(rules: Sequence[Rule]) -> int:
-            key = tuple(id(r) for r in rules)
-            t = table_of.get(key)
-            if t is None:
-                t = table_of[key] = len(table_rules)
-                table_rules.append([rule_id(r) for r in rules])
-                table_strength.extend(r.strength for r in rules)
-            return t
-
-        cfg_of: dict[tuple[int, tuple[bool, ...]], int] = {}
-        g_table, g_r0, g_cfg, n_rules, n_r0 = [], [], [], [], []
+        layout = _Layout(schema)
         try:
-            for rules, r0, cfg in groups:
-                g_table.append(table_id(rules))
-                n_rules.append(len(rules))
-                same = len(r0) == len(rules) and all(a is b for a, b in zip(r0, rules, strict=True))
-                if not same:
-                    for r in r0:
-                        rule_id(r)  # the engine checks R0's rules too
-                if cfg.frozen_policy is FrozenPolicy.NONE:
-                    g_r0.append(_jit.FROZEN_NOTHING)
-                    n_r0.append(0)
-                elif cfg.max_depth < 1 or not r0 or same:
-                    # the subtask cannot fire (no R0, or R0 is the set that just failed)
-                    g_r0.append(_jit.R0_NONE)
-                    n_r0.append(0)
-                else:
-                    g_r0.append(table_id(r0))
-                    n_r0.append(len(r0))
-                ex = tuple(name in cfg.cover.exclude for name in schema.sensor_names)
-                g_cfg.append(cfg_of.setdefault((cfg.cover.window, ex), len(cfg_of)))
+            per_group = [layout.group(rules, r0, cfg) for rules, r0, cfg in groups]
         except KeyError:  # an unknown sensor or control variable
             return None
-
-        i64 = np.int64
-        t_rule_off = np.zeros(len(table_rules) + 1, dtype=i64)
-        t_rule_off[1:] = np.cumsum([len(t) for t in table_rules])
-        t_rules = np.array([u for t in table_rules for u in t], dtype=i64)
-        u_cond_off = np.array(cond_off, dtype=i64)
-        c_col_in = np.array(cond_col, dtype=i64)
-        c_lo_in = np.array(cond_lo, dtype=i64)
-        c_hi_in = np.array(cond_hi, dtype=i64)
-        t_strength = np.array(table_strength, dtype=np.float64)
-        order = np.zeros(t_rules.size, dtype=i64)
-        n_t = len(table_rules)
-        sizes = np.zeros((n_t, 3), dtype=i64)
-        args = (n_s, t_rule_off, t_rules, u_cond_off, c_col_in, c_lo_in, c_hi_in, t_strength)
-        if not _jit.table_sizes(*args, order, sizes):
+        bitsets = layout.bitsets()
+        if bitsets is None:
             return None
-        t_col_off = np.zeros(n_t + 1, dtype=i64)
-        t_col_off[1:] = np.cumsum(sizes[:, 0])
-        n_of = np.diff(t_rule_off)
-        t_words = (n_of + 63) // 64
-        row_words = sizes[:, 1] * t_words
-        t_row_base = np.zeros(n_t, dtype=i64)
-        t_row_base[1:] = np.cumsum(row_words)[:-1]
-        lut_base = np.zeros(n_t, dtype=i64)
-        lut_base[1:] = np.cumsum(sizes[:, 2])[:-1]
-        n_c = int(t_col_off[-1])
-        c_col = np.zeros(n_c, dtype=i64)
-        c_vmin = np.zeros(n_c, dtype=i64)
-        c_vmax_off = np.zeros(n_c, dtype=i64)
-        c_lut_off = np.zeros(n_c, dtype=i64)
-        lut = np.zeros(int(sizes[:, 2].sum()), dtype=i64)
-        rows = np.zeros(int(row_words.sum()), dtype=np.uint64)
-        _jit.table_fill(
-            *args,
-            order,
-            t_col_off,
-            t_row_base,
-            t_words,
-            lut_base,
-            c_col,
-            c_vmin,
-            c_vmax_off,
-            c_lut_off,
-            lut,
-            rows,
-        )
-        windows = np.zeros(len(cfg_of), dtype=i64)
-        exclude = np.zeros((len(cfg_of), n_s), dtype=np.bool_)
-        for (w, ex), k in cfg_of.items():
+        g_table, g_r0, g_cfg, n_rules, n_r0 = ([g[k] for g in per_group] for k in range(5))
+        i64 = np.int64
+        windows = np.zeros(len(layout.cfg_of), dtype=i64)
+        exclude = np.zeros((len(layout.cfg_of), layout.n_s), dtype=np.bool_)
+        for (w, ex), k in layout.cfg_of.items():
             windows[k] = w
             exclude[k] = ex
         r0_sizes = np.array(n_r0, dtype=i64)
         r0_base = np.zeros(len(groups), dtype=i64)
         if len(groups):
             r0_base[1:] = np.cumsum(r0_sizes)[:-1]
-        dom = [var.domain.values for var in schema.sensors]
-        adom = [var.domain.values for var in schema.actions]
-        domains = (
-            np.concatenate([[0], np.cumsum([len(d) for d in dom])]).astype(i64),
-            np.array([v for d in dom for v in d], dtype=i64),
-            np.concatenate([[0], np.cumsum([len(d) for d in adom])]).astype(i64),
-            np.array([v for d in adom for v in d], dtype=i64),
-        )
-        acts = (
-            np.array(act_off, dtype=i64),
-            np.array(act_len, dtype=i64),
-            np.array(act_rows, dtype=i64).reshape(len(act_rows), n_a),
-            np.zeros(n_a, dtype=i64),
-        )
-        tables = (
-            t_rule_off,
-            t_rules,
-            order,
-            t_col_off,
-            t_row_base,
-            t_words.astype(i64),
-            c_col,
-            c_vmin,
-            c_vmax_off,
-            c_lut_off,
-            lut,
-            rows,
-            t_strength,
-        )
         grp = (
             np.array(g_table, dtype=i64),
             np.array(g_r0, dtype=i64),
@@ -239,16 +97,166 @@ class StackedRules:
             windows,
             exclude,
         )
+        tables, max_cols = bitsets
         return cls(
             tables,
-            acts,
+            layout.actions(),
             grp,
-            domains,
+            _domains(schema),
             np.array(n_rules, dtype=i64),
             r0_sizes,
             r0_base,
-            int(sizes[:, 0].max()) if n_t else 0,
+            max_cols,
         )
+
+
+class _Layout:
+    """What :meth:`StackedRules.build` lays out, as it goes: each distinct rule body once
+    (by the identity of its condition and action tuples: the edits of one incumbent
+    share them, a new strength makes a new rule, not new tuples), each distinct rule
+    set once (by its rules' identities), each covering configuration once."""
+
+    def __init__(self, schema: Schema) -> None:
+        self.col = {s: k for k, s in enumerate(schema.sensor_names)}
+        self.act_col = {a: k for k, a in enumerate(schema.action_names)}
+        self.n_s, self.n_a = len(self.col), len(self.act_col)
+        self.sensor_names = schema.sensor_names
+        self.body_of: dict[tuple[int, int], int] = {}
+        self.cond_off = [0]
+        self.cond_col: list[int] = []
+        self.cond_lo: list[int] = []
+        self.cond_hi: list[int] = []
+        self.act_off: list[int] = []
+        self.act_len: list[int] = []
+        self.act_rows: list[list[int]] = []
+        self.keep: list[object] = []  # the tuples whose ids are keys, alive while building
+        self.table_of: dict[tuple[int, ...], int] = {}
+        self.table_rules: list[list[int]] = []
+        self.table_strength: list[float] = []
+        self.cfg_of: dict[tuple[int, tuple[bool, ...]], int] = {}
+
+    def rule_id(self, r: Rule) -> int:
+        """The number of ``r``'s body (laid out on first sight); KeyError for a name the
+        schema lacks."""
+        key = (id(r.conditions), id(r.actions))
+        u = self.body_of.get(key)
+        if u is not None:
+            return u
+        u = self.body_of[key] = len(self.act_off)
+        self.keep.append((r.conditions, r.actions))
+        for c in r.conditions:
+            self.cond_col.append(self.col[c.sensor])
+            self.cond_lo.append(c.lo)
+            self.cond_hi.append(c.hi)
+        self.cond_off.append(len(self.cond_col))
+        self.act_off.append(len(self.act_rows))
+        self.act_len.append(max(len(r.actions), 1))
+        for k in range(max(len(r.actions), 1)):
+            row = [0] * self.n_a
+            if k < len(r.actions):
+                for st in r.actions[k].settings:
+                    row[self.act_col[st.variable]] = st.value
+            self.act_rows.append(row)
+        return u
+
+    def table_id(self, rules: Sequence[Rule]) -> int:
+        """The number of the rule set ``rules`` (laid out on first sight)."""
+        key = tuple(id(r) for r in rules)
+        t = self.table_of.get(key)
+        if t is None:
+            t = self.table_of[key] = len(self.table_rules)
+            self.table_rules.append([self.rule_id(r) for r in rules])
+            self.table_strength.extend(r.strength for r in rules)
+        return t
+
+    def group(
+        self, rules: Sequence[Rule], r0: Sequence[Rule], cfg: EngineConfig
+    ) -> tuple[int, int, int, int, int]:
+        """One group's table, frozen-state answer (an R0 table or a ``_jit`` code),
+        covering configuration, set size and R0 size."""
+        from rulelang import _jit
+
+        table = self.table_id(rules)
+        same = len(r0) == len(rules) and all(a is b for a, b in zip(r0, rules, strict=True))
+        if not same:
+            for r in r0:
+                self.rule_id(r)  # the engine checks R0's rules too
+        if cfg.frozen_policy is FrozenPolicy.NONE:
+            r0_code, n_r0 = _jit.FROZEN_NOTHING, 0
+        elif cfg.max_depth < 1 or not r0 or same:
+            # the subtask cannot fire (no R0, or R0 is the set that just failed)
+            r0_code, n_r0 = _jit.R0_NONE, 0
+        else:
+            r0_code, n_r0 = self.table_id(r0), len(r0)
+        ex = tuple(name in cfg.cover.exclude for name in self.sensor_names)
+        cfg_k = self.cfg_of.setdefault((cfg.cover.window, ex), len(self.cfg_of))
+        return table, r0_code, cfg_k, len(rules), n_r0
+
+    def actions(self) -> tuple[np.ndarray, ...]:
+        """The bodies' action rows: offsets, lengths, rows, and the default action."""
+        i64 = np.int64
+        return (
+            np.array(self.act_off, dtype=i64),
+            np.array(self.act_len, dtype=i64),
+            np.array(self.act_rows, dtype=i64).reshape(len(self.act_rows), self.n_a),
+            np.zeros(self.n_a, dtype=i64),
+        )
+
+    def bitsets(self) -> tuple[tuple[np.ndarray, ...], int] | None:
+        """Every rule set's bitset index (``_jit.table_sizes`` / ``table_fill``) as the
+        ``tables`` tuple, and the most constrained sensors of any; None when some
+        sensor's cut points span more than the dense limit."""
+        from rulelang import _jit
+
+        i64 = np.int64
+        n_t = len(self.table_rules)
+        t_rule_off = np.zeros(n_t + 1, dtype=i64)
+        t_rule_off[1:] = np.cumsum([len(t) for t in self.table_rules])
+        t_rules = np.array([u for t in self.table_rules for u in t], dtype=i64)
+        args = (
+            self.n_s,
+            t_rule_off,
+            t_rules,
+            np.array(self.cond_off, dtype=i64),
+            np.array(self.cond_col, dtype=i64),
+            np.array(self.cond_lo, dtype=i64),
+            np.array(self.cond_hi, dtype=i64),
+            np.array(self.table_strength, dtype=np.float64),
+        )
+        order = np.zeros(t_rules.size, dtype=i64)
+        sizes = np.zeros((n_t, 3), dtype=i64)
+        if not _jit.table_sizes(*args, order, sizes):
+            return None
+        t_col_off = np.zeros(n_t + 1, dtype=i64)
+        t_col_off[1:] = np.cumsum(sizes[:, 0])
+        t_words = (np.diff(t_rule_off) + 63) // 64
+        row_words = sizes[:, 1] * t_words
+        t_row_base = np.zeros(n_t, dtype=i64)
+        t_row_base[1:] = np.cumsum(row_words)[:-1]
+        lut_base = np.zeros(n_t, dtype=i64)
+        lut_base[1:] = np.cumsum(sizes[:, 2])[:-1]
+        n_c = int(t_col_off[-1])
+        c_col, c_vmin, c_vmax_off, c_lut_off = (np.zeros(n_c, dtype=i64) for _ in range(4))
+        lut = np.zeros(int(sizes[:, 2].sum()), dtype=i64)
+        rows = np.zeros(int(row_words.sum()), dtype=np.uint64)
+        fill = (t_col_off, t_row_base, t_words, lut_base, c_col, c_vmin, c_vmax_off, c_lut_off)
+        _jit.table_fill(*args, order, *fill, lut, rows)
+        index = (c_col, c_vmin, c_vmax_off, c_lut_off, lut, rows, args[-1])
+        tables = (t_rule_off, t_rules, order, t_col_off, t_row_base, t_words.astype(i64), *index)
+        return tables, int(sizes[:, 0].max()) if n_t else 0
+
+
+def _domains(schema: Schema) -> tuple[np.ndarray, ...]:
+    """The sensors' and the actions' domain values, flat, each with its offsets."""
+    i64 = np.int64
+    dom = [var.domain.values for var in schema.sensors]
+    adom = [var.domain.values for var in schema.actions]
+    return (
+        np.concatenate([[0], np.cumsum([len(d) for d in dom])]).astype(i64),
+        np.array([v for d in dom for v in d], dtype=i64),
+        np.concatenate([[0], np.cumsum([len(d) for d in adom])]).astype(i64),
+        np.array([v for d in adom for v in d], dtype=i64),
+    )
 
 
 class CoverBuilder:

@@ -41,7 +41,7 @@ from rulelang.limits import MAX_INT_DIGITS
 from rulelang.parser import CheckResult, parse_with_comments
 from rulelang.printer import FileComments, format_header
 from rulelang.schema import Schema
-from rulelang.source import ErrorLog
+from rulelang.source import ErrorLog, PendingErrors
 from rulelang.validate import (
     ActionPos,
     ConditionPos,
@@ -156,6 +156,25 @@ def check_table(
     return CheckResult(tuple(log.kept), log.total, len(table.marks))
 
 
+@dataclass(frozen=True, slots=True)
+class _Columns:
+    """A table's column line: the sensor and action columns (schema names, in column
+    order), whether a strength column follows, where the line starts (1-based) and the
+    index of the first line after it; the columns in the AST's order."""
+
+    sensors: tuple[str, ...]
+    actions: tuple[str, ...]
+    has_strength: bool
+    line: int
+    end: int
+    sensor_order: tuple[int, ...]
+    action_order: tuple[int, ...]
+
+    @property
+    def n_cells(self) -> int:
+        return len(self.sensors) + len(self.actions) + (1 if self.has_strength else 0)
+
+
 def _read(
     text: str,
     schema: Schema,
@@ -167,7 +186,48 @@ def _read(
     """The table's rules (none unless ``keep``; a mark per row either way) and its row
     errors; raises the first error of its header or column line."""
     lines = [ln.rstrip("\r") for ln in text.split("\n")]
-    # 1. The preamble (comments, species/task, declarations) up to the column line.
+    k = _column_line_start(lines, file)
+    head_rs, head_comments, schema = _preamble(lines, k, schema, file)
+    cols = _column_line(lines, k, schema, labels, file)
+    # Rows, each checked as it is read (the first MAX_ERRORS errors held, all counted).
+    rules: list[Rule] = []
+    marks: list[str] = []
+    pending: list[str] = []
+    per_rule: dict[int, tuple[str, ...]] = {}
+    log = ErrorLog()
+    errors = log.pending()
+    rep = _Reporter(SourceMap(file, lines, ()), errors)
+    names = check_header(RuleSet((), head_rs.header, head_rs.sensors, head_rs.actions), schema, rep)
+    for i in range(cols.end, len(lines)):
+        stripped = lines[i].strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            body = stripped[1:]
+            pending.append(body[1:] if body.startswith(" ") else body)
+            continue
+        row = _read_row(lines[i], i + 1, cols, file, errors, keep)
+        if row is None:
+            continue
+        rule, position, mark = row
+        if pending:
+            per_rule[len(marks)] = tuple(pending)
+            pending = []
+        checked = check_rule(len(marks), rule, position, names, rep)
+        if keep:
+            rules.append(checked)
+        marks.append(mark)
+    log.commit(errors)
+    rs = RuleSet(tuple(rules), head_rs.header, head_rs.sensors, head_rs.actions)
+    # Everything above the column line is the preamble (a rule-less head puts
+    # its comments after the header lines in the trailer).
+    preamble = head_comments.preamble + head_comments.trailer
+    comments = FileComments(preamble, per_rule, tuple(pending))
+    return Table(rs, tuple(marks), comments), log
+
+
+def _column_line_start(lines: Sequence[str], file: str) -> int:
+    """Index of the column line's first line (the first starting with ``[``)."""
     k = 0
     while k < len(lines) and not lines[k].lstrip().startswith("["):
         k += 1
@@ -180,8 +240,15 @@ def _read(
             1,
             lines[0] if lines else "",
         )
-    head_text = "\n".join(lines[:k])
-    head_rs, head_comments = parse_with_comments(head_text, file=file)
+    return k
+
+
+def _preamble(
+    lines: Sequence[str], k: int, schema: Schema, file: str
+) -> tuple[RuleSet, FileComments, Schema]:
+    """The lines above the column line (comments, species/task, declarations): their
+    header and comments, and the schema the declarations make of ``schema``."""
+    head_rs, head_comments = parse_with_comments("\n".join(lines[:k]), file=file)
     if head_rs.rules:
         r = head_rs.rules[0]
         raise _row_error(
@@ -192,7 +259,7 @@ def _read(
             lines[(r.span.line if r.span else 1) - 1],
         )
     try:
-        schema = schema_for(head_rs, schema)
+        return head_rs, head_comments, schema_for(head_rs, schema)
     except RuleSemanticError as e:
         ok = 0 < e.line <= len(lines)
         raise RuleSemanticError(
@@ -203,7 +270,12 @@ def _read(
             source_line=lines[e.line - 1] if ok else None,
             hint=e.hint,
         ) from None
-    # 2. The column line, possibly broken over several lines.
+
+
+def _column_line(
+    lines: Sequence[str], k: int, schema: Schema, labels: Mapping[str, str] | None, file: str
+) -> _Columns:
+    """The column line starting at ``lines[k]``, possibly broken over several lines."""
     start_line = k + 1
     header = lines[k].strip()
     while header.count("[") > header.count("]") or header.endswith(("/", "|", "-")):
@@ -211,7 +283,6 @@ def _read(
         if k >= len(lines):
             raise _row_error("unfinished column line", file, start_line, 1, lines[start_line - 1])
         header += lines[k].strip()
-    k += 1
     groups = re.fullmatch(r"\[([^\]]*)\]/\[([^\]]*)\](?:/\[([^\]]*)\])?", header.replace(" ", ""))
     if groups is None:
         raise _row_error(
@@ -222,167 +293,175 @@ def _read(
             lines[start_line - 1],
         )
     resolve = _resolver(schema, labels if labels is not None else default_labels(schema))
-    sensor_set = set(schema.sensor_names)
-    action_set = set(schema.action_names)
-    sensors: list[str] = []
-    actions: list[str] = []
-    for target, part, pool, what in (
-        (sensors, groups.group(1), sensor_set, "sensor"),
-        (actions, groups.group(2), action_set, "action"),
-    ):
-        for label in part.split("|"):
-            name = resolve.get(_norm(label))
-            if name is None or name not in pool:
-                col = lines[start_line - 1].find(label) + 1 if label else 1
-                suggestion = schema.suggest(label, actions=what == "action")
-                raise RuleSemanticError(
-                    f"unknown {what} column {label!r}",
-                    file=file,
-                    line=start_line,
-                    column=max(col, 1),
-                    source_line=lines[start_line - 1],
-                    hint=f"did you mean {suggestion}?" if suggestion else None,
-                )
-            if name in target:
-                raise RuleSemanticError(
-                    f"column {label!r} appears twice",
-                    file=file,
-                    line=start_line,
-                    column=1,
-                    source_line=lines[start_line - 1],
-                )
-            target.append(name)
+    src = lines[start_line - 1]
+    sensors = _column_names(groups.group(1), resolve, schema, False, file, start_line, src)
+    actions = _column_names(groups.group(2), resolve, schema, True, file, start_line, src)
     has_strength = groups.group(3) is not None
     if has_strength and groups.group(3) != "strength":
-        raise _row_error(
-            "the third column group must be [strength]", file, start_line, 1, lines[start_line - 1]
-        )
-    # 3. Rows, each checked as it is read (the first MAX_ERRORS errors held, all counted).
-    n_cells = len(sensors) + len(actions) + (1 if has_strength else 0)
-    rules: list[Rule] = []
-    marks: list[str] = []
-    pending: list[str] = []
-    per_rule: dict[int, tuple[str, ...]] = {}
-    log = ErrorLog()
-    errors = log.pending()
-    rep = _Reporter(SourceMap(file, lines, ()), errors)
-    names = check_header(RuleSet((), head_rs.header, head_rs.sensors, head_rs.actions), schema, rep)
-    sensor_order = sorted(range(len(sensors)), key=lambda j: natural_key(sensors[j]))
-    action_order = sorted(range(len(actions)), key=lambda j: natural_key(actions[j]))
-    for i in range(k, len(lines)):
-        src = lines[i]
-        stripped = src.strip()
-        if not stripped:
-            continue
-        if stripped.startswith("#"):
-            body = stripped[1:]
-            pending.append(body[1:] if body.startswith(" ") else body)
-            continue
-        cells = list(_CELL.finditer(src))
-        line = i + 1
-        if len(cells) != n_cells:
-            errors.add(
-                _row_error(
-                    f"row has {len(cells)} cell{'' if len(cells) == 1 else 's'}, "
-                    f"expected {n_cells} "
-                    f"({len(sensors)} sensors, {len(actions)} actions"
-                    + (", strength)" if has_strength else ")"),
-                    file,
-                    line,
-                    cells[n_cells].start() + 1 if len(cells) > n_cells else len(src.rstrip()) + 1,
-                    src,
-                )
+        raise _row_error("the third column group must be [strength]", file, start_line, 1, src)
+    return _Columns(
+        sensors,
+        actions,
+        has_strength,
+        start_line,
+        k + 1,
+        tuple(sorted(range(len(sensors)), key=lambda j: natural_key(sensors[j]))),
+        tuple(sorted(range(len(actions)), key=lambda j: natural_key(actions[j]))),
+    )
+
+
+def _column_names(
+    part: str,
+    resolve: Mapping[str, str],
+    schema: Schema,
+    actions: bool,
+    file: str,
+    line: int,
+    src: str,
+) -> tuple[str, ...]:
+    """The schema names of one column group's labels (``|``-separated), each once."""
+    pool = set(schema.action_names if actions else schema.sensor_names)
+    what = "action" if actions else "sensor"
+    out: list[str] = []
+    for label in part.split("|"):
+        name = resolve.get(_norm(label))
+        if name is None or name not in pool:
+            col = src.find(label) + 1 if label else 1
+            suggestion = schema.suggest(label, actions=actions)
+            raise RuleSemanticError(
+                f"unknown {what} column {label!r}",
+                file=file,
+                line=line,
+                column=max(col, 1),
+                source_line=src,
+                hint=f"did you mean {suggestion}?" if suggestion else None,
             )
-            continue
-        mark = ""
-        values: list[int] = []
-        bad = False
-        for j, m in enumerate(cells[: len(sensors) + len(actions)]):
-            cell = m.group()
-            if j < len(sensors) and cell[-1] in MARKS:
-                if mark:
-                    errors.add(_row_error("only one mark per row", file, line, m.end(), src))
-                    bad = True
-                mark = cell[-1]
-                cell = cell[:-1]
-            if not _NUMBER.fullmatch(cell):
-                errors.add(
-                    _row_error(
-                        f"bad cell {clip(m.group())!r}: expected an integer"
-                        + (" (optionally marked * or #)" if j < len(sensors) else ""),
-                        file,
-                        line,
-                        m.start() + 1,
-                        src,
-                    )
-                )
-                bad = True
-                continue
-            digits = len(cell.lstrip("+-"))
-            if digits > MAX_INT_DIGITS:
-                errors.add(
-                    _row_error(
-                        f"the integer {clip(cell)} has {digits} digits; "
-                        f"numbers have at most {MAX_INT_DIGITS}",
-                        file,
-                        line,
-                        m.start() + 1,
-                        src,
-                    )
-                )
-                bad = True
-                continue
-            values.append(int(cell))
-        strength = 0.0
-        if has_strength:
-            m = cells[-1]
-            if not _FLOAT.fullmatch(m.group()):
-                errors.add(
-                    _row_error(f"bad strength {clip(m.group())!r}", file, line, m.start() + 1, src)
-                )
-                bad = True
-            else:
-                strength = float(m.group())
-        if bad:
-            continue
-        # spans only for rules that are kept (checking needs positions, not spans)
-        span = Span(file, line, cells[0].start() + 1, line, cells[-1].end() + 1) if keep else None
-        cond_items = []
-        for j in sensor_order:  # the AST's order, and the positions with it
-            c, v = cells[j], values[j]
-            at = Pos(line, c.start() + 1)
-            cspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
-            cond_items.append((Condition(sensors[j], v, v, cspan), ConditionPos(at, at, at)))
-        set_items = []
-        for j in action_order:
-            c, v = cells[len(sensors) + j], values[len(sensors) + j]
-            at = Pos(line, c.start() + 1)
-            sspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
-            set_items.append((Setting(actions[j], v, sspan), SettingPos(at, at)))
-        first_action = Pos(line, cells[len(sensors)].start() + 1)
-        position = RulePos(
-            Pos(line, cells[0].start() + 1),
-            first_action,
-            tuple(p for _, p in cond_items),
-            (ActionPos(first_action, tuple(p for _, p in set_items)),),
-            Pos(line, cells[-1].start() + 1) if has_strength else None,
+        if name in out:
+            raise RuleSemanticError(
+                f"column {label!r} appears twice", file=file, line=line, column=1, source_line=src
+            )
+        out.append(name)
+    return tuple(out)
+
+
+def _read_row(
+    src: str, line: int, cols: _Columns, file: str, errors: PendingErrors, keep: bool
+) -> tuple[Rule, RulePos, str] | None:
+    """One row's rule (spans only if ``keep``: checking needs positions, not spans), its
+    positions and its mark; None when the row has errors (added to ``errors``)."""
+    cells = list(_CELL.finditer(src))
+    n_cells = cols.n_cells
+    if len(cells) != n_cells:
+        errors.add(
+            _row_error(
+                f"row has {len(cells)} cell{'' if len(cells) == 1 else 's'}, "
+                f"expected {n_cells} "
+                f"({len(cols.sensors)} sensors, {len(cols.actions)} actions"
+                + (", strength)" if cols.has_strength else ")"),
+                file,
+                line,
+                cells[n_cells].start() + 1 if len(cells) > n_cells else len(src.rstrip()) + 1,
+                src,
+            )
         )
-        if pending:
-            per_rule[len(marks)] = tuple(pending)
-            pending = []
-        action = Action(tuple(st for st, _ in set_items), span)
-        rule = Rule(tuple(c for c, _ in cond_items), (action,), strength, span)
-        checked = check_rule(len(marks), rule, position, names, rep)
-        if keep:
-            rules.append(checked)
-        marks.append(mark)
-    log.commit(errors)
-    rs = RuleSet(tuple(rules), head_rs.header, head_rs.sensors, head_rs.actions)
-    # Everything above the column line is the preamble (a rule-less head puts
-    # its comments after the header lines in the trailer).
-    preamble = head_comments.preamble + head_comments.trailer
-    comments = FileComments(preamble, per_rule, tuple(pending))
-    return Table(rs, tuple(marks), comments), log
+        return None
+    read = _row_values(cells, src, line, cols, file, errors)
+    if read is None:
+        return None
+    mark, values, strength = read
+    rule, position = _row_rule(cells, values, strength, line, cols, file, keep)
+    return rule, position, mark
+
+
+def _row_values(
+    cells: Sequence[re.Match[str]],
+    src: str,
+    line: int,
+    cols: _Columns,
+    file: str,
+    errors: PendingErrors,
+) -> tuple[str, list[int], float] | None:
+    """A row's mark, cell values and strength; None after adding its errors."""
+    n_sensors = len(cols.sensors)
+    mark = ""
+    values: list[int] = []
+    bad = False
+    for j, m in enumerate(cells[: n_sensors + len(cols.actions)]):
+        cell = m.group()
+        if j < n_sensors and cell[-1] in MARKS:
+            if mark:
+                errors.add(_row_error("only one mark per row", file, line, m.end(), src))
+                bad = True
+            mark = cell[-1]
+            cell = cell[:-1]
+        problem = _cell_problem(cell, m.group(), j < n_sensors)
+        if problem is not None:
+            errors.add(_row_error(problem, file, line, m.start() + 1, src))
+            bad = True
+            continue
+        values.append(int(cell))
+    strength = 0.0
+    if cols.has_strength:
+        m = cells[-1]
+        if not _FLOAT.fullmatch(m.group()):
+            errors.add(
+                _row_error(f"bad strength {clip(m.group())!r}", file, line, m.start() + 1, src)
+            )
+            bad = True
+        else:
+            strength = float(m.group())
+    return None if bad else (mark, values, strength)
+
+
+def _cell_problem(cell: str, written: str, sensor: bool) -> str | None:
+    """What is wrong with an integer cell (its mark removed), or None."""
+    if not _NUMBER.fullmatch(cell):
+        return f"bad cell {clip(written)!r}: expected an integer" + (
+            " (optionally marked * or #)" if sensor else ""
+        )
+    digits = len(cell.lstrip("+-"))
+    if digits > MAX_INT_DIGITS:
+        return (
+            f"the integer {clip(cell)} has {digits} digits; numbers have at most {MAX_INT_DIGITS}"
+        )
+    return None
+
+
+def _row_rule(
+    cells: Sequence[re.Match[str]],
+    values: Sequence[int],
+    strength: float,
+    line: int,
+    cols: _Columns,
+    file: str,
+    keep: bool,
+) -> tuple[Rule, RulePos]:
+    """A row's rule (conditions and settings in the AST's order) and their positions."""
+    n_sensors = len(cols.sensors)
+    span = Span(file, line, cells[0].start() + 1, line, cells[-1].end() + 1) if keep else None
+    cond_items = []
+    for j in cols.sensor_order:  # the AST's order, and the positions with it
+        c, v = cells[j], values[j]
+        at = Pos(line, c.start() + 1)
+        cspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
+        cond_items.append((Condition(cols.sensors[j], v, v, cspan), ConditionPos(at, at, at)))
+    set_items = []
+    for j in cols.action_order:
+        c, v = cells[n_sensors + j], values[n_sensors + j]
+        at = Pos(line, c.start() + 1)
+        sspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
+        set_items.append((Setting(cols.actions[j], v, sspan), SettingPos(at, at)))
+    first_action = Pos(line, cells[n_sensors].start() + 1)
+    position = RulePos(
+        Pos(line, cells[0].start() + 1),
+        first_action,
+        tuple(p for _, p in cond_items),
+        (ActionPos(first_action, tuple(p for _, p in set_items)),),
+        Pos(line, cells[-1].start() + 1) if cols.has_strength else None,
+    )
+    action = Action(tuple(st for st, _ in set_items), span)
+    rule = Rule(tuple(c for c, _ in cond_items), (action,), strength, span)
+    return rule, position
 
 
 def from_table(

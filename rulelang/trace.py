@@ -30,7 +30,8 @@ class TraceStep:
         strategy: the conflict-resolution strategy in force.
         strength: the acting rule's strength.
         tie: the winner tied with another match on the strategy's key and won by order.
-        reason: one line saying why.
+        reason: one line saying why (the engine's :attr:`~rulelang.engine.Decision.reason`,
+            which names the tie).
         action: the control values sent, in schema order.
         sequence: ``(k, n)`` when this step performs action k (1-based) of an n-step sequence.
     """
@@ -86,7 +87,6 @@ def render_trace(trace: Sequence[TraceStep], rules: Sequence[Rule]) -> Table:
             matching += " [" + ",".join(str(i) for i in t.matching) + "]"
         source = Text(t.source, style=_SOURCE_STYLE.get(t.source, ""))
         strength = "" if t.strength is None else f"{t.strength:g}"
-        why = t.reason + (" (tie broken by order)" if t.tie and "order" not in t.reason else "")
         action = " ".join(f"{k}={v}" for k, v in t.action)
         table.add_row(
             Text(str(t.step)),
@@ -95,7 +95,7 @@ def render_trace(trace: Sequence[TraceStep], rules: Sequence[Rule]) -> Table:
             Text(_rule_label(rules, t.winner)),
             source,
             Text(strength),
-            Text(why),
+            Text(t.reason),
             Text(action),
         )
     return table

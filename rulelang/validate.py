@@ -352,92 +352,17 @@ def _check_rule(
     rep: _Reporter,
 ) -> Rule:
     """Check one rule; returns it with aliases resolved."""
-    changed = False
-    # Conditions.
-    conditions: list[Condition] = []
-    seen: dict[str, Condition] = {}
-    for k, cond in enumerate(rule.conditions):
-        cpos = src_rule.conditions[k] if src_rule is not None else None
-        name = cond.sensor
-        var: Variable | None = None
-        if names is not None:
-            canon, var = names.resolve(
-                name,
-                action=False,
-                rep=rep,
-                place=cpos,
-                index=index,
-            )
-            if canon != name:
-                name = canon
-                cond = Condition(canon, cond.lo, cond.hi, cond.span)
-                changed = True
-        if name in seen:
-            rep.add(
-                _at(cpos, "name"),
-                f"sensor {clip(name)} appears twice in this rule",
-                rule_index=index,
-            )
-        seen[name] = cond
-        if cond.lo > cond.hi:
-            rep.add(
-                _at(cpos, "lo"),
-                f"empty interval [{cond.lo} {cond.hi}] for {clip(name)}: "
-                "the low end exceeds the high end",
-                rule_index=index,
-            )
-        if var is not None:
-            _check_value(rep, cpos, "lo", var, cond.lo, index)
-            if cond.hi != cond.lo:
-                _check_value(rep, cpos, "hi", var, cond.hi, index)
-        conditions.append(cond)
-
-    # Actions.
-    actions: list[Action] = []
-    for j, act in enumerate(rule.actions):
-        apos = src_rule.actions[j] if src_rule is not None else None
-        if not act.settings:
-            what = (
-                "sets no variable" if len(rule.actions) == 1 else f"step {j + 1} sets no variable"
-            )
-            rep.add(
-                apos.start if apos else _rule_located(rule, src_rule),
-                f"rule has no action: its action {what}",
-                rule_index=index,
-            )
-        settings: list[Setting] = []
-        used: set[str] = set()
-        act_changed = False
-        for k, st in enumerate(act.settings):
-            spos = apos.settings[k] if apos is not None else None
-            vname = st.variable
-            avar: Variable | None = None
-            if names is not None:
-                canon, avar = names.resolve(
-                    vname,
-                    action=True,
-                    rep=rep,
-                    place=spos,
-                    index=index,
-                )
-                if canon != vname:
-                    vname = canon
-                    st = Setting(canon, st.value, st.span)
-                    act_changed = True
-            if vname in used:
-                rep.add(
-                    _at(spos, "name"),
-                    f"variable {clip(vname)} is set twice in one action",
-                    rule_index=index,
-                )
-            used.add(vname)
-            if avar is not None:
-                _check_value(rep, spos, "value", avar, st.value, index)
-            settings.append(st)
-        if act_changed:
-            act = Action(tuple(settings), act.span)
-            changed = True
-        actions.append(act)
+    seen: set[str] = set()
+    conditions = [
+        _check_condition(
+            index, cond, src_rule.conditions[k] if src_rule else None, names, rep, seen
+        )
+        for k, cond in enumerate(rule.conditions)
+    ]
+    actions = [
+        _check_action(index, j, act, rule, src_rule, names, rep)
+        for j, act in enumerate(rule.actions)
+    ]
     if not rule.actions:
         rep.add(_rule_located(rule, src_rule), "rule has no action", rule_index=index)
 
@@ -445,9 +370,94 @@ def _check_rule(
         where = src_rule.strength if src_rule is not None else None
         rep.add(where, f"strength must be a finite number, not {rule.strength}", rule_index=index)
 
-    if not changed:
+    same = all(a is b for a, b in zip(conditions, rule.conditions, strict=True)) and all(
+        a is b for a, b in zip(actions, rule.actions, strict=True)
+    )
+    if same:
         return rule
     return Rule(tuple(conditions), tuple(actions), rule.strength, rule.span)
+
+
+def _check_condition(
+    index: int,
+    cond: Condition,
+    cpos: ConditionPlace | None,
+    names: _Names | None,
+    rep: _Reporter,
+    seen: set[str],
+) -> Condition:
+    """Check one condition (``seen``: the sensors of the rule's earlier conditions);
+    returns it with its sensor's alias resolved."""
+    name = cond.sensor
+    var: Variable | None = None
+    if names is not None:
+        canon, var = names.resolve(name, action=False, rep=rep, place=cpos, index=index)
+        if canon != name:
+            name = canon
+            cond = Condition(canon, cond.lo, cond.hi, cond.span)
+    if name in seen:
+        rep.add(
+            _at(cpos, "name"),
+            f"sensor {clip(name)} appears twice in this rule",
+            rule_index=index,
+        )
+    seen.add(name)
+    if cond.lo > cond.hi:
+        rep.add(
+            _at(cpos, "lo"),
+            f"empty interval [{cond.lo} {cond.hi}] for {clip(name)}: "
+            "the low end exceeds the high end",
+            rule_index=index,
+        )
+    if var is not None:
+        _check_value(rep, cpos, "lo", var, cond.lo, index)
+        if cond.hi != cond.lo:
+            _check_value(rep, cpos, "hi", var, cond.hi, index)
+    return cond
+
+
+def _check_action(
+    index: int,
+    j: int,
+    act: Action,
+    rule: Rule,
+    src_rule: RulePos | None,
+    names: _Names | None,
+    rep: _Reporter,
+) -> Action:
+    """Check step ``j`` of the rule's action sequence; returns it with aliases resolved."""
+    apos = src_rule.actions[j] if src_rule is not None else None
+    if not act.settings:
+        what = "sets no variable" if len(rule.actions) == 1 else f"step {j + 1} sets no variable"
+        rep.add(
+            apos.start if apos else _rule_located(rule, src_rule),
+            f"rule has no action: its action {what}",
+            rule_index=index,
+        )
+    settings: list[Setting] = []
+    used: set[str] = set()
+    changed = False
+    for k, st in enumerate(act.settings):
+        spos = apos.settings[k] if apos is not None else None
+        vname = st.variable
+        avar: Variable | None = None
+        if names is not None:
+            canon, avar = names.resolve(vname, action=True, rep=rep, place=spos, index=index)
+            if canon != vname:
+                vname = canon
+                st = Setting(canon, st.value, st.span)
+                changed = True
+        if vname in used:
+            rep.add(
+                _at(spos, "name"),
+                f"variable {clip(vname)} is set twice in one action",
+                rule_index=index,
+            )
+        used.add(vname)
+        if avar is not None:
+            _check_value(rep, spos, "value", avar, st.value, index)
+        settings.append(st)
+    return Action(tuple(settings), act.span) if changed else act
 
 
 def check_header(rule_set: RuleSet, schema: Schema | None, rep: _Reporter) -> _Names | None:
