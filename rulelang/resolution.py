@@ -32,6 +32,7 @@ from typing import ClassVar, Literal
 from rulelang.ast import Rule
 
 __all__ = [
+    "Key",
     "Pick",
     "Strategy",
     "Ties",
@@ -47,6 +48,9 @@ __all__ = [
 #: Which of the rules sharing the best key wins: the first in the rule set, or the last.
 Ties = Literal["first", "last"]
 
+#: What a strategy compares, highest first: a number, or a tuple of them (lexicographic).
+Key = float | tuple[float, ...]
+
 _TIE_ORDER: dict[str, str] = {"first": "order", "last": "reverse order"}
 
 
@@ -56,7 +60,8 @@ class Strategy:
 
     Attributes:
         name: the registry's key (``EngineConfig(strategy=...)``, ``--strategy``).
-        key: what is compared, highest first; the best key among the matches decides.
+        key: what is compared (:data:`Key`), highest first; the best key among the
+            matches decides.
         reason: the explanation, a :meth:`str.format` template over ``n`` (the rules
             competing), ``strength`` (the winner's), ``conditions`` (the winner's, as
             ``"2 conditions"``) and ``u`` (a draw's uniform number).
@@ -69,7 +74,7 @@ class Strategy:
     """
 
     name: str
-    key: Callable[[Rule], tuple[float, ...]]
+    key: Callable[[Rule], Key]
     reason: str
     ties: Ties = "first"
     draws: bool = False
@@ -94,11 +99,11 @@ class Strategy:
     def order(self, rules: Sequence[Rule]) -> list[int]:
         """Indices of ``rules`` in priority order: best key first, ties as :attr:`ties` says
         (a stable sort; a strategy whose key is constant keeps the rules' order)."""
-        keys = [tuple(-k for k in self.key(r)) for r in rules]
+        keys = list(map(self.key, rules))
         idx = list(range(len(rules)))
         if self.ties == "last":
             idx.reverse()
-        idx.sort(key=keys.__getitem__)
+        idx.sort(key=keys.__getitem__, reverse=True)  # stable: equal keys keep idx's order
         return idx
 
     def among(self, rules: Sequence[Rule], ordered: Sequence[int], u: float | None) -> int:
@@ -152,7 +157,7 @@ class Pick:
     strategy: Strategy
     winner: int
     candidates: tuple[int, ...]
-    key: tuple[float, ...]
+    key: Key
     tied: tuple[int, ...] = ()
     u: float | None = None
 
@@ -250,16 +255,16 @@ def names() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def _strength(rule: Rule) -> tuple[float, ...]:
-    return (rule.strength,)
+def _strength(rule: Rule) -> Key:
+    return rule.strength
 
 
-def _specificity(rule: Rule) -> tuple[float, ...]:
+def _specificity(rule: Rule) -> Key:
     return (len(rule.conditions), rule.strength)
 
 
-def _no_key(rule: Rule) -> tuple[float, ...]:
-    return ()
+def _no_key(rule: Rule) -> Key:
+    return 0.0
 
 
 _BUILT_IN = tuple(

@@ -48,8 +48,8 @@ RULES = [
 STATES = [{"a": a, "b": b} for a in range(0, 101, 10) for b in range(5)] + [{"a": 20}]
 
 
-def _conditions(r: Rule) -> tuple[float, ...]:
-    return (len(r.conditions),)
+def _conditions(r: Rule) -> float:
+    return len(r.conditions)
 
 
 #: Most conditions first, ties to the rule latest in the set.
@@ -125,7 +125,7 @@ def test_a_new_strategy_decides_and_explains_in_the_engine(added: None) -> None:
     engine = Engine(RULES, SCHEMA, config=EngineConfig(strategy="most-conditions"))
     d = engine.decide({"a": 20, "b": 1})
     assert d.pick is not None
-    assert (d.winner, d.pick.candidates, d.pick.key, d.pick.tied) == (2, (0, 1, 2, 3), (2,), (1,))
+    assert (d.winner, d.pick.candidates, d.pick.key, d.pick.tied) == (2, (0, 1, 2, 3), 2, (1,))
     assert d.reason == (
         "most conditions (2 conditions) of 4 matching; tie with rule(s) 1 broken by reverse order"
     )
