@@ -270,7 +270,7 @@ def measure_point(label: str, generations: int, **changes: int) -> tuple[Point, 
     from zeigler.config import ZeiglerConfig
 
     max_step = changes.pop("max_step", 100)
-    zcfg = ZeiglerConfig().replace(max_step=max_step, **changes)
+    zcfg = ZeiglerConfig().replace(**changes)
     sim = SimConfig(max_step=max_step)
     counter = StepCounter()
     with counter.installed():
@@ -496,6 +496,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.quick:
         args.short, args.full, args.point_generations = 2, 3, 2
+    from robotsim.config import SimConfig
     from zeigler.config import ZeiglerConfig
 
     default = ZeiglerConfig()
@@ -523,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
             "problems": problems,
             "retest_problems": default.retest_problems,
             "problem_space_size": default.problem_space_size,
-            "max_step": default.max_step,
+            "max_step": SimConfig().max_step,
         },
         "reference": ref,
         "short": [_public(r) for r in short],

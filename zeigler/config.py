@@ -132,6 +132,11 @@ def _from_json(cls: Any, d: object, what: str) -> Any:
         raise ZeiglerError(f"bad {what}: {e}") from e
 
 
+#: Keys older run directories' configurations hold that no longer mean anything: an
+#: episode's length is the simulator's (``SimConfig.max_step``).
+RETIRED_KEYS = frozenset({"max_step"})
+
+
 @dataclass(frozen=True, slots=True)
 class ZeiglerConfig:
     """Parameters of one species' adaptive system.
@@ -161,7 +166,6 @@ class ZeiglerConfig:
         accept_z: a candidate replaces the best-so-far only if its paired re-test gain
             exceeds this many standard errors of the per-problem differences (0: any
             gain; D10, docs/fidelity.md "Coevolution: a tracker that slows beside the object").
-        max_step: episode length the task is built with (MAX_STEP).
         new_rule_strength: a new rule starts at strength 0 or its parent's (D7).
         max_conditions: most conditions of a random first-population rule.
         strength_from: what a rule's strength (conflict-resolution order) is the
@@ -197,7 +201,6 @@ class ZeiglerConfig:
     problems: int = 60
     retest_problems: int = 100
     accept_z: float = 0.0
-    max_step: int = 100
     new_rule_strength: NewRuleStrength = "parent"
     max_conditions: int = 3
     strength_from: StrengthFrom = "utility"
@@ -239,7 +242,6 @@ class ZeiglerConfig:
             "crossover_pairs",
             "incubation",
             "retest_problems",
-            "max_step",
             "max_conditions",
             "max_span",
         )
@@ -271,6 +273,8 @@ class ZeiglerConfig:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> ZeiglerConfig:
         """Inverse of :meth:`to_json`; missing keys take defaults, unknown keys are errors."""
-        if isinstance(d, dict) and "racing" in d:
-            d = {**d, "racing": RacingConfig.from_json(d["racing"])}
+        if isinstance(d, dict):
+            d = {k: v for k, v in d.items() if k not in RETIRED_KEYS}
+            if "racing" in d:
+                d = {**d, "racing": RacingConfig.from_json(d["racing"])}
         return _from_json(cls, d, "configuration")

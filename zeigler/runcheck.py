@@ -164,7 +164,6 @@ _ZEIGLER_BOUNDS = {
     "retest_problems": (0, MAX_PROBLEMS),
     "weeding_period": (1, _MAX_COUNT),
     "incubation": (0, _MAX_COUNT),
-    "max_step": (0, _MAX_STEPS),
     "max_conditions": (0, _MAX_SENSORS),
     "max_span": (0, _MAX_COUNT),
 }
@@ -207,8 +206,10 @@ def _racing(d: Any, where: str, path: str) -> None:
 
 
 def _zeigler(d: Any, where: str, path: str) -> None:
-    from zeigler.config import ZeiglerConfig
+    from zeigler.config import RETIRED_KEYS, ZeiglerConfig
 
+    if isinstance(d, dict):
+        d = {k: v for k, v in d.items() if k not in RETIRED_KEYS}
     if isinstance(d, dict) and "racing" in d:
         _racing(d["racing"], where, f"{path}.racing")
         d = {k: v for k, v in d.items() if k != "racing"}

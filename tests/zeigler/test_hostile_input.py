@@ -312,6 +312,20 @@ def test_config_fields_are_checked(
     assert rc == 2 and message in err
 
 
+def test_a_retired_config_key_still_loads(
+    run_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Older run directories hold ``max_step`` in their Zeigler configuration; it meant
+    nothing (an episode's length is the simulator's), and such a run still shows."""
+    cfg_file = run_copy / "config.json"
+    meta = json.loads(cfg_file.read_text())
+    assert "max_step" not in meta["config"]["zeigler"]
+    meta["config"]["zeigler"]["max_step"] = 100
+    cfg_file.write_text(json.dumps(meta))
+    rc, _, err = cli(capsys, "show", str(run_copy))
+    assert rc == 0, err
+
+
 @pytest.mark.parametrize(
     ("option", "value"),
     [("--problems", "100001"), ("--generations", "1000001"), ("--seed", "1" * 50)],
