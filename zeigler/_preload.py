@@ -23,11 +23,12 @@ def warm_up() -> None:
     from zeigler.controller import RuleController
     from zeigler.robot_schema import robot_schema
     from zeigler.robot_task import default_engine_config
+    from zeigler.species import SPECIES_TASKS
 
     sim = SimConfig().replace(max_step=2)
     schema = robot_schema(sim)
     rule = Rule((Condition("speed", 0, 5),), (Action((Setting("change_in_speed", 5),)),), 0.5)
-    for task in ("avoid", "track", "combined"):
+    for task in SPECIES_TASKS:
         ctl = RuleController((rule,), (rule,), schema, default_engine_config(task, sim))
         run_episodes(task, ctl, [np.random.SeedSequence(0)], sim)
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from robotsim.tasks import TASKS
 from rulelang.ast import ActionDecl, Rule, RuleSet, SensorDecl
 from rulelang.errors import ErrorList, RuleSemanticError, SourceError, ZeiglerError
 from rulelang.schema import Domain, Schema, Variable
@@ -35,8 +36,9 @@ __all__ = [
 
 #: The name of the collaboration's own Zeigler instance (and its rule file).
 COLLABORATION = "collaboration"
-#: Tasks a species can be seeded for; the collaboration's task is ``combined``.
-SPECIES_TASKS = ("avoid", "track", "combined")
+#: Tasks a species can be seeded for (the simulator's, robotsim.tasks.TASKS); the
+#: collaboration's task is ``combined``.
+SPECIES_TASKS: tuple[str, ...] = tuple(TASKS)
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
 
 

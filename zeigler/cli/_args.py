@@ -6,9 +6,10 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-from rulelang.errors import clip
+from rulelang.errors import ZeiglerError, clip
+from zeigler.species import SPECIES_TASKS
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -19,6 +20,7 @@ __all__ = [
     "non_negative",
     "output_console",
     "positive",
+    "task_of",
     "whole_number",
 ]
 
@@ -63,7 +65,7 @@ def add_held_out_arguments(
     parser: argparse.ArgumentParser, *, task_help: str, default_maps: int, default_seed: int
 ) -> None:
     """``--task``, ``--maps`` and ``--seed``: which held-out maps a command runs on."""
-    parser.add_argument("--task", choices=["avoid", "track", "combined"], help=task_help)
+    parser.add_argument("--task", choices=list(SPECIES_TASKS), help=task_help)
     parser.add_argument(
         "--maps",
         type=positive,
@@ -73,3 +75,16 @@ def add_held_out_arguments(
     parser.add_argument(
         "--seed", type=non_negative, default=default_seed, help="seed of the held-out maps"
     )
+
+
+def task_of(task: str | None, sides: list[list[tuple[str, Any]]], verb: str) -> str:
+    """The task a command runs on: ``--task``; else ``combined`` for several files on a
+    side; else the task the first file's header names."""
+    if task is not None:
+        return task
+    for files in sides:
+        if len(files) > 1:
+            return "combined"
+        if files and files[0][1].header.task in SPECIES_TASKS:
+            return str(files[0][1].header.task)
+    raise ZeiglerError(f"say which task to {verb} with --task " + "|".join(SPECIES_TASKS))

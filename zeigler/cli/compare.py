@@ -15,7 +15,7 @@ import json
 from typing import Any
 
 from rulelang.errors import ZeiglerError
-from zeigler.cli._args import add_held_out_arguments
+from zeigler.cli._args import add_held_out_arguments, task_of
 
 HELP = "run two rule sets (or one and a baseline) on the same held-out maps and test the difference"
 
@@ -50,17 +50,6 @@ def _side(spec: str, schema: Any) -> tuple[list[tuple[str, Any]], str | None]:
     return load_rule_files([p for p in spec.split("+") if p], schema), None
 
 
-def _task(args: argparse.Namespace, sides: list[list[tuple[str, Any]]]) -> str:
-    if args.task is not None:
-        return str(args.task)
-    for files in sides:
-        if len(files) > 1:
-            return "combined"
-        if files and files[0][1].header.task in ("avoid", "track", "combined"):
-            return str(files[0][1].header.task)
-    raise ZeiglerError("say which task to compare on with --task avoid|track|combined")
-
-
 def run(args: argparse.Namespace) -> int:
     from robotsim.config import SimConfig
     from zeigler.heldout import compare, run_held_out
@@ -69,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     sim = SimConfig()
     schema = robot_schema(sim)
     (fa, ba), (fb, bb) = _side(args.a, schema), _side(args.b, schema)
-    task = _task(args, [fa, fb])
+    task = task_of(args.task, [fa, fb], "compare on")
     a = run_held_out(fa, ba, task, args.maps, args.seed, sim)
     b = run_held_out(fb, bb, task, args.maps, args.seed, sim)
     c = compare(a, b)

@@ -22,7 +22,7 @@ import time
 from typing import Any
 
 from rulelang.errors import ZeiglerError
-from zeigler.cli._args import add_held_out_arguments, output_console
+from zeigler.cli._args import add_held_out_arguments, output_console, task_of
 from zeigler.heldout import (
     MAP_CHUNK,
     MERGE_FITNESS_MAPS,
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
         )
     sim = _sim(args.density)
     files = load_rule_files(args.rules, robot_schema(sim)) if args.rules else []
-    task = _task(args.task, files)
+    task = task_of(args.task, [files], "run")
     if args.trace and len(files) != 1:
         raise ZeiglerError("--trace shows the inference engine of one rule file")
     prepare_kernels()  # a first compilation is said before any map runs
@@ -148,16 +148,6 @@ def _sim(density: float | None) -> Any:
         return SimConfig() if density is None else SimConfig().replace(obstacle_density=density)
     except SimConfigError as e:
         raise ZeiglerError(str(e)) from None
-
-
-def _task(task: str | None, files: list[tuple[str, Any]]) -> str:
-    if task is not None:
-        return task
-    if len(files) > 1:
-        return "combined"
-    if files and files[0][1].header.task in ("avoid", "track", "combined"):
-        return str(files[0][1].header.task)
-    raise ZeiglerError("say which task to run with --task avoid|track|combined")
 
 
 def _run_maps(args: argparse.Namespace, task: str, controller: Any, sim: Any) -> Tally:
