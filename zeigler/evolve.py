@@ -31,7 +31,7 @@ from zeigler.credit import (
     rule_set_performance,
     utilization,
 )
-from zeigler.generators import generator_from_json, generator_to_json
+from zeigler.generators import SeedKey, generator_from_json, generator_to_json
 from zeigler.history import HistoryEntry, RuleHistory
 from zeigler.master import MasterRule, MasterRuleSet, rule_set_from_json, rule_set_to_json
 from zeigler.operators import generate_rules, rule_key
@@ -123,8 +123,7 @@ class Zeigler:
         self.seed = seed
         self.task = task
         self.config = config
-        self._entropy = int(seed_seq.entropy)  # type: ignore[arg-type]
-        self._spawn_key = tuple(int(k) for k in seed_seq.spawn_key)
+        self._key = SeedKey.of(seed_seq)
         self.rng = np.random.Generator(np.random.PCG64(self._derive(_RNG, 0)))
         self.r0: tuple[Rule, ...] = tuple(seed.rules)
         self.generation = 0
@@ -164,7 +163,7 @@ class Zeigler:
     # --- seeds ----------------------------------------------------------------------------------
 
     def _derive(self, kind: int, generation: int) -> np.random.SeedSequence:
-        return np.random.SeedSequence(self._entropy, spawn_key=(*self._spawn_key, kind, generation))
+        return self._key.derive(kind, generation)
 
     def training_seeds(self, generation: int) -> list[np.random.SeedSequence]:
         """Problem seeds of a generation: fixed for the original model, fresh for the modified."""
@@ -446,8 +445,7 @@ class Zeigler:
             "name": self.name,
             "config": self.config.to_json(),
             "seed": self._seed_fragment() if fragments else rule_set_to_json(self.seed),
-            "entropy": str(self._entropy),
-            "spawn_key": list(self._spawn_key),
+            **self._key.to_json(),
             "rng": generator_to_json(self.rng),
             "generation": self.generation,
             "mode": self._mode,
@@ -477,8 +475,7 @@ class Zeigler:
             self.config = ZeiglerConfig.from_json(d["config"])
             self.seed = rule_set_from_json(d["seed"])
             self.task = task
-            self._entropy = int(d["entropy"])
-            self._spawn_key = tuple(int(k) for k in d["spawn_key"])
+            self._key = SeedKey.from_json(d)
             self.rng = generator_from_json(d["rng"])
             self.r0 = tuple(self.seed.rules)
             self.generation = int(d["generation"])

@@ -52,7 +52,7 @@ from rulelang.errors import ZeiglerError
 from zeigler.config import ZeiglerConfig
 from zeigler.credit import complexities, rule_credit, utilization
 from zeigler.edits import Edit, Insert, Rebase, Replace, apply_edit, describe_edit, ranked
-from zeigler.generators import generator_from_json, generator_to_json
+from zeigler.generators import SeedKey, generator_from_json, generator_to_json
 from zeigler.history import HistoryEntry, RuleHistory
 from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json, rule_to_json
 from zeigler.operators import rule_key
@@ -180,8 +180,7 @@ class Racer:
         self.seed = seed
         self.task = task
         self.config = config
-        self._entropy = int(seed_seq.entropy)  # type: ignore[arg-type]
-        self._spawn_key = tuple(int(k) for k in seed_seq.spawn_key)
+        self._key = SeedKey.of(seed_seq)
         self.rng = np.random.Generator(np.random.PCG64(self._derive(_RNG)))
         self.generation = 0
         self.master = MasterRuleSet()
@@ -214,7 +213,7 @@ class Racer:
     # -- seeds ----------------------------------------------------------------------------------
 
     def _derive(self, *key: int) -> np.random.SeedSequence:
-        return np.random.SeedSequence(self._entropy, spawn_key=(*self._spawn_key, *key))
+        return self._key.derive(*key)
 
     def problem_seed(self, k: int) -> np.random.SeedSequence:
         """The seed of the run's problem number ``k``."""
@@ -693,8 +692,7 @@ class Racer:
             "name": self.name,
             "config": self.config.to_json(),
             "seed": rule_set_to_json(self.seed),
-            "entropy": str(self._entropy),
-            "spawn_key": list(self._spawn_key),
+            **self._key.to_json(),
             "rng": generator_to_json(self.rng),
             "generation": self.generation,
             "rules": [rule_to_json(r) for r in self._rules],
@@ -727,8 +725,7 @@ class Racer:
             self.config = ZeiglerConfig.from_json(d["config"])
             self.seed = rule_set_from_json(d["seed"])
             self.task = task
-            self._entropy = int(d["entropy"])
-            self._spawn_key = tuple(int(k) for k in d["spawn_key"])
+            self._key = SeedKey.from_json(d)
             self.rng = generator_from_json(d["rng"])
             self.generation = int(d["generation"])
             self._rules = tuple(rule_from_json(x) for x in d["rules"])
