@@ -8,25 +8,31 @@ A table file::
     [speed|sonar_1|sonar_2|sonar_3|sonar_4|sonar_5|sonar_6|sonar_7|o_s_1|o_s_2|o_s_3]/[Δspeed|Δdirection]
     10   220  100  220  100  120  220  220  220  100  220  +5  0
     10*  220  100  140  150  220  180  220  220  220  100  +5  -10
+    ·    ·    ·    ·    0-80 ·    ·    ·    ·    ·    ·    -5  +10
 
 * The column line names the sensors before the ``/`` and the action variables
   after it; each name is a schema name, an alias, or a column label (by
   default ``sonar_N`` for ``asonar_N``, ``Δspeed`` for ``change_in_speed`` and
   ``Δdirection``/``Δ-direction`` for ``change_in_angle``). It may be broken over
   lines, as in the dissertation's text.
-* Each row is one rule: an exact value for every sensor column (a condition
-  ``[v]``) and one action setting every action column. Cells are separated by
-  white space; action values may carry a sign (``+5``).
-* A cell may end in a mark ``*`` or ``#`` (bold face in the dissertation). Marks
-  are kept apart from the rules (:class:`Table.marks`); ``zeigler convert``
+* Each row is one rule with one action. A sensor cell is a value ``v`` (the
+  condition ``[v]``), an interval ``lo-hi`` (``[lo hi]``; the bounds may carry a
+  sign: ``-10-10``, ``-10--5``) or ``·`` (no condition on that sensor: don't
+  care; ``.`` is read as ``·`` too). An action cell is a value, which may carry a
+  sign (``+5``), or ``·`` (the action leaves that variable unset). Cells are
+  separated by white space (the writer uses tabs).
+* A sensor cell may end in a mark ``*`` or ``#`` (bold face in the dissertation).
+  Marks are kept apart from the rules (:class:`Table.marks`); ``zeigler convert``
   turns them into ``# mark *`` comments and back.
 * An optional third group ``/[strength]`` holds each rule's strength; it is
   written when some rule's strength is not 0, so no strength is lost.
 * ``#`` at the start of a line begins a comment, attached to the row below.
 
-A rule that is not a row (an interval, a sensor left out, a sequence of
-actions, an action that leaves a column unset) cannot be exported: the error
-names the rule's line.
+The writer's columns are the schema's sensors that some rule mentions, in schema
+order (all of them when no rule mentions one), and all its action variables;
+:func:`table_rows` gives them and every rule's cells, for other renderings of the
+same table (``zeigler show``). A rule whose action is a sequence of several
+actions is not a row: the error names the rule's line.
 """
 
 from __future__ import annotations
@@ -56,14 +62,27 @@ from rulelang.validate import (
     schema_for,
 )
 
-__all__ = ["Table", "check_table", "default_labels", "from_table", "read_table", "to_table"]
+__all__ = [
+    "DONT_CARE",
+    "Table",
+    "TableRows",
+    "action_cell",
+    "check_table",
+    "default_labels",
+    "from_table",
+    "read_table",
+    "sensor_cell",
+    "table_rows",
+    "to_table",
+]
 
 MARKS = "*#"
 _SONAR = re.compile(r"asonar_(\d+)")
 
 
 def default_labels(schema: Schema) -> dict[str, str]:
-    """Column labels of the dissertation's table for the names ``schema`` has."""
+    """Column labels of the dissertation's table for the names ``schema`` has; a name
+    whose label would be another name of the schema is its own label."""
     out: dict[str, str] = {}
     for v in schema.sensors:
         m = _SONAR.fullmatch(v.name)
@@ -72,7 +91,7 @@ def default_labels(schema: Schema) -> dict[str, str]:
         out[v.name] = {"change_in_speed": "Δspeed", "change_in_angle": "Δdirection"}.get(
             v.name, v.name
         )
-    return out
+    return {name: name if label != name and label in out else label for name, label in out.items()}
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,7 +133,11 @@ def _row_error(
 
 
 _CELL = re.compile(r"\S+")
-_NUMBER = re.compile(r"[+-]?\d+")
+#: A sensor or action cell's values: ``v`` or ``lo-hi``, each bound optionally signed.
+_VALUES = re.compile(r"([+-]?\d+)(?:-([+-]?\d+))?")
+#: The don't-care cell the writer writes, and the spellings the reader takes for it.
+DONT_CARE = "·"
+_DONT_CARE_READ = frozenset({DONT_CARE, "."})
 _FLOAT = re.compile(r"[+-]?\d+(\.\d+)?([eE][+-]?\d+)?")
 
 
@@ -373,6 +396,17 @@ def _read_row(
     return rule, position, mark
 
 
+@dataclass(frozen=True, slots=True)
+class _Cell:
+    """A cell as read: its low and high values (None for ``·``), where it starts and
+    where its high end starts (0-based columns of the line)."""
+
+    lo: int | None
+    hi: int | None
+    start: int
+    hi_start: int
+
+
 def _row_values(
     cells: Sequence[re.Match[str]],
     src: str,
@@ -380,11 +414,11 @@ def _row_values(
     cols: _Columns,
     file: str,
     errors: PendingErrors,
-) -> tuple[str, list[int], float] | None:
-    """A row's mark, cell values and strength; None after adding its errors."""
+) -> tuple[str, list[_Cell], float] | None:
+    """A row's mark, sensor and action cells and strength; None after adding its errors."""
     n_sensors = len(cols.sensors)
     mark = ""
-    values: list[int] = []
+    read: list[_Cell] = []
     bad = False
     for j, m in enumerate(cells[: n_sensors + len(cols.actions)]):
         cell = m.group()
@@ -394,12 +428,13 @@ def _row_values(
                 bad = True
             mark = cell[-1]
             cell = cell[:-1]
-        problem = _cell_problem(cell, m.group(), j < n_sensors)
-        if problem is not None:
-            errors.add(_row_error(problem, file, line, m.start() + 1, src))
+        column = cols.sensors[j] if j < n_sensors else None
+        got = _read_cell(cell, m.group(), m.start(), column)
+        if isinstance(got, _Cell):
+            read.append(got)
+        else:
+            errors.add(_row_error(got[0], file, line, got[1] + 1, src))
             bad = True
-            continue
-        values.append(int(cell))
     strength = 0.0
     if cols.has_strength:
         m = cells[-1]
@@ -410,47 +445,76 @@ def _row_values(
             bad = True
         else:
             strength = float(m.group())
-    return None if bad else (mark, values, strength)
+    return None if bad else (mark, read, strength)
 
 
-def _cell_problem(cell: str, written: str, sensor: bool) -> str | None:
-    """What is wrong with an integer cell (its mark removed), or None."""
-    if not _NUMBER.fullmatch(cell):
-        return f"bad cell {clip(written)!r}: expected an integer" + (
-            " (optionally marked * or #)" if sensor else ""
+def _read_cell(cell: str, written: str, start: int, sensor: str | None) -> _Cell | tuple[str, int]:
+    """A cell (its mark removed; ``sensor``: its column's sensor, None for an action
+    column) read, or what is wrong with it and where (a 0-based column)."""
+    if cell in _DONT_CARE_READ:
+        return _Cell(None, None, start, start)
+    m = _VALUES.fullmatch(cell)
+    if m is None or (sensor is None and m.group(2) is not None):
+        what = (
+            f"a value, an interval lo-hi or {DONT_CARE} (don't care), optionally marked * or #"
+            if sensor is not None
+            else f"an integer or {DONT_CARE} (not set)"
         )
-    digits = len(cell.lstrip("+-"))
-    if digits > MAX_INT_DIGITS:
+        return f"bad cell {clip(written)!r}: expected {what}", start
+    for k in (1, 2):
+        part = m.group(k)
+        digits = len(part.lstrip("+-")) if part is not None else 0
+        if digits > MAX_INT_DIGITS:
+            return (
+                f"the integer {clip(part)} has {digits} digits; numbers have at most "
+                f"{MAX_INT_DIGITS}",
+                start + m.start(k),
+            )
+    lo = int(m.group(1))
+    if m.group(2) is None:
+        return _Cell(lo, lo, start, start)
+    hi = int(m.group(2))
+    if lo > hi:
         return (
-            f"the integer {clip(cell)} has {digits} digits; numbers have at most {MAX_INT_DIGITS}"
+            f"empty interval {clip(cell)} for {sensor}: the low end exceeds the high end",
+            start,
         )
-    return None
+    return _Cell(lo, hi, start, start + m.start(2))
 
 
 def _row_rule(
     cells: Sequence[re.Match[str]],
-    values: Sequence[int],
+    read: Sequence[_Cell],
     strength: float,
     line: int,
     cols: _Columns,
     file: str,
     keep: bool,
 ) -> tuple[Rule, RulePos]:
-    """A row's rule (conditions and settings in the AST's order) and their positions."""
+    """A row's rule (conditions and settings in the AST's order, none for a ``·`` cell) and
+    their positions."""
     n_sensors = len(cols.sensors)
     span = Span(file, line, cells[0].start() + 1, line, cells[-1].end() + 1) if keep else None
+
+    def cell_span(j: int) -> Span | None:
+        return Span(file, line, cells[j].start() + 1, line, cells[j].end() + 1) if keep else None
+
     cond_items = []
     for j in cols.sensor_order:  # the AST's order, and the positions with it
-        c, v = cells[j], values[j]
-        at = Pos(line, c.start() + 1)
-        cspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
-        cond_items.append((Condition(cols.sensors[j], v, v, cspan), ConditionPos(at, at, at)))
+        c = read[j]
+        if c.lo is None or c.hi is None:
+            continue
+        at = Pos(line, c.start + 1)
+        cond = Condition(cols.sensors[j], c.lo, c.hi, cell_span(j))
+        cond_items.append((cond, ConditionPos(at, at, Pos(line, c.hi_start + 1))))
     set_items = []
     for j in cols.action_order:
-        c, v = cells[n_sensors + j], values[n_sensors + j]
-        at = Pos(line, c.start() + 1)
-        sspan = Span(file, line, c.start() + 1, line, c.end() + 1) if keep else None
-        set_items.append((Setting(cols.actions[j], v, sspan), SettingPos(at, at)))
+        c = read[n_sensors + j]
+        if c.lo is None:
+            continue
+        at = Pos(line, c.start + 1)
+        setting = Setting(cols.actions[j], c.lo, cell_span(n_sensors + j))
+        set_items.append((setting, SettingPos(at, at)))
     first_action = Pos(line, cells[n_sensors].start() + 1)
     position = RulePos(
         Pos(line, cells[0].start() + 1),
@@ -485,8 +549,97 @@ def _not_a_row(rule: Rule, index: int, why: str) -> RuleSemanticError:
     )
 
 
-def _signed(v: int) -> str:
-    return f"+{v}" if v > 0 else str(v)
+def sensor_cell(condition: Condition | None) -> str:
+    """A sensor cell: ``v`` for ``[v]``, ``lo-hi`` for ``[lo hi]``, ``·`` for no condition."""
+    if condition is None:
+        return DONT_CARE
+    if condition.lo == condition.hi:
+        return str(condition.lo)
+    return f"{condition.lo}-{condition.hi}"
+
+
+def action_cell(value: int | None) -> str:
+    """An action cell: the value, signed (``+5``, ``0``, ``-10``), or ``·`` when not set."""
+    if value is None:
+        return DONT_CARE
+    return f"+{value}" if value > 0 else str(value)
+
+
+@dataclass(frozen=True, slots=True)
+class TableRows:
+    """A rule set as the rows of a table (see the module doc), its cells as text.
+
+    Attributes:
+        sensors: the sensor columns' schema names, in schema order.
+        actions: the action columns' schema names, in schema order.
+        headings: the columns' labels as the column line writes them, sensors then actions.
+        cells: each rule's cells, sensor cells then action cells.
+        strength: whether the table has the ``/[strength]`` column (some strength is
+            not 0); its cells are ``repr(rule.strength)``.
+    """
+
+    sensors: tuple[str, ...]
+    actions: tuple[str, ...]
+    headings: tuple[str, ...]
+    cells: tuple[tuple[str, ...], ...]
+    strength: bool
+
+
+def _why_not_a_row(rule: Rule, sensors: frozenset[str], actions: frozenset[str]) -> str | None:
+    """Why ``rule`` cannot be a row of a table over these names (None: it can)."""
+    unknown = [c.sensor for c in rule.conditions if c.sensor not in sensors]
+    if unknown:
+        return f"unknown sensor {unknown[0]}"
+    empty = [c for c in rule.conditions if c.lo > c.hi]
+    if empty:
+        return f"{empty[0].sensor} has the empty interval [{empty[0].lo} {empty[0].hi}]"
+    if len(rule.actions) != 1:
+        n = len(rule.actions)
+        return f"it is a sequence of {n} actions" if n else "it has no action"
+    settings = rule.actions[0].settings
+    extra = [s.variable for s in settings if s.variable not in actions]
+    if extra:
+        return f"unknown action {extra[0]}"
+    return None if settings else "its action sets no variable"
+
+
+def table_rows(
+    rule_set: RuleSet, schema: Schema, *, labels: Mapping[str, str] | None = None
+) -> TableRows:
+    """The columns and cells of ``rule_set``'s table: the schema's sensors that some rule
+    mentions (all of them when none does), in schema order, and all its action variables.
+    ``labels`` heads the columns (default: :func:`default_labels`); a name it has no
+    label for heads its own column.
+
+    Raises:
+        ErrorList / RuleSemanticError: naming every rule that is not a row.
+    """
+    schema = schema_for(rule_set, schema)
+    used = {c.sensor for r in rule_set.rules for c in r.conditions}
+    sensors = tuple(n for n in schema.sensor_names if n in used) or schema.sensor_names
+    actions = schema.action_names
+    known_sensors, known_actions = frozenset(schema.sensor_names), frozenset(actions)
+    errors: list[SourceError] = []
+    rows: list[tuple[str, ...]] = []
+    for i, rule in enumerate(rule_set.rules):
+        why = _why_not_a_row(rule, known_sensors, known_actions)
+        if why is not None:
+            errors.append(_not_a_row(rule, i, why))
+            continue
+        setting = rule.actions[0].as_dict()
+        rows.append(
+            tuple(sensor_cell(rule.condition_for(n)) for n in sensors)
+            + tuple(action_cell(setting.get(n)) for n in actions)
+        )
+    raise_errors(errors)
+    label = labels if labels is not None else default_labels(schema)
+    return TableRows(
+        sensors,
+        actions,
+        tuple(label.get(n, n) for n in (*sensors, *actions)),
+        tuple(rows),
+        any(r.strength != 0.0 for r in rule_set.rules),
+    )
 
 
 def to_table(
@@ -497,73 +650,33 @@ def to_table(
     comments: FileComments | Mapping[int, Sequence[str]] | None = None,
     labels: Mapping[str, str] | None = None,
 ) -> str:
-    """Write ``rule_set`` as a table (see the module doc), tab-separated.
-
-    Columns are the schema's sensors that some rule mentions (all of them for
-    an empty set) and its action variables, in schema order.
+    """Write ``rule_set`` as a table (see the module doc and :func:`table_rows`),
+    tab-separated; ``marks[i]`` follows row ``i``'s first cell.
 
     Raises:
         ErrorList / RuleSemanticError: naming every rule that is not a row.
     """
-    schema = schema_for(rule_set, schema)
-    used = {c.sensor for r in rule_set.rules for c in r.conditions}
-    sensors = [n for n in schema.sensor_names if n in used] or list(schema.sensor_names)
-    actions = list(schema.action_names)
-    unknown = sorted(used - set(schema.sensor_names))
-    errors: list[SourceError] = []
-    rows: list[list[str]] = []
-    for i, rule in enumerate(rule_set.rules):
-        if unknown and any(c.sensor in unknown for c in rule.conditions):
-            errors.append(_not_a_row(rule, i, f"unknown sensor {unknown[0]}"))
-            continue
-        conds = {c.sensor: c for c in rule.conditions}
-        missing = [n for n in sensors if n not in conds]
-        intervals = [c.sensor for c in rule.conditions if c.lo != c.hi]
-        if missing:
-            errors.append(_not_a_row(rule, i, f"it leaves out {', '.join(missing)}"))
-            continue
-        if intervals:
-            errors.append(_not_a_row(rule, i, f"{intervals[0]} is an interval, not one value"))
-            continue
-        if len(rule.actions) != 1:
-            errors.append(_not_a_row(rule, i, f"it is a sequence of {len(rule.actions)} actions"))
-            continue
-        setting = rule.actions[0].as_dict()
-        unset = [n for n in actions if n not in setting]
-        extra = [n for n in setting if n not in actions]
-        if unset or extra:
-            what = f"it does not set {', '.join(unset)}" if unset else f"unknown action {extra[0]}"
-            errors.append(_not_a_row(rule, i, what))
-            continue
-        row = [str(conds[n].lo) for n in sensors] + [_signed(setting[n]) for n in actions]
-        rows.append(row)
-    raise_errors(errors)
+    rows = table_rows(rule_set, schema, labels=labels)
     if isinstance(comments, FileComments):
         fc = comments
     else:
         fc = FileComments(rules={k: tuple(v) for k, v in (comments or {}).items()})
-    label = labels if labels is not None else default_labels(schema)
-    with_strength = any(r.strength != 0.0 for r in rule_set.rules)
     out: list[str] = [f"# {c}" if c else "#" for c in fc.preamble]
     head = format_header(rule_set.header, rule_set.sensors, rule_set.actions)
     if head:
         out.append(head)
-    columns = (
-        "["
-        + "|".join(label.get(n, n) for n in sensors)
-        + "]/["
-        + "|".join(label.get(n, n) for n in actions)
-        + "]"
-    )
-    out.append(columns + ("/[strength]" if with_strength else ""))
-    for i, (rule, row) in enumerate(zip(rule_set.rules, rows, strict=True)):
+    n = len(rows.sensors)
+    columns = "[" + "|".join(rows.headings[:n]) + "]/[" + "|".join(rows.headings[n:]) + "]"
+    out.append(columns + ("/[strength]" if rows.strength else ""))
+    for i, (rule, cells) in enumerate(zip(rule_set.rules, rows.cells, strict=True)):
         out.extend(f"# {c}" if c else "#" for c in fc.rules.get(i, ()))
+        row = list(cells)
         if marks is not None and i < len(marks) and marks[i]:
             if marks[i] not in MARKS:
                 raise ErrorList([_not_a_row(rule, i, f"mark {marks[i]!r} is not one of {MARKS}")])
-            row = [row[0] + marks[i], *row[1:]]
-        if with_strength:
-            row = [*row, repr(rule.strength)]
+            row[0] += marks[i]
+        if rows.strength:
+            row.append(repr(rule.strength))
         out.append("\t".join(row))
     out.extend(f"# {c}" if c else "#" for c in fc.trailer)
     return "\n".join(out) + "\n"

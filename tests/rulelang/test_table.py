@@ -10,8 +10,17 @@ from rulelang.ast import Action, Condition, Rule, RuleSet, Setting
 from rulelang.errors import ErrorList, RuleSemanticError, RuleSyntaxError, ZeiglerError
 from rulelang.parser import parse
 from rulelang.schema import Schema
-from rulelang.strategies import sensor_states
-from rulelang.table import default_labels, from_table, read_table, to_table
+from rulelang.strategies import rule_sets, rules, schemas, sensor_states
+from rulelang.table import (
+    DONT_CARE,
+    action_cell,
+    default_labels,
+    from_table,
+    read_table,
+    sensor_cell,
+    table_rows,
+    to_table,
+)
 
 # Section 4.4.1 as printed: the column line broken after "Δ-", tab-separated rows,
 # the bold-face rows marked * and #.
@@ -117,11 +126,18 @@ def test_canonical_and_label_names_both_accepted(schema: Schema) -> None:
         ("[speed]/[Δspeed]\n12 5\n", 2, 1, "12 is not on the grid for speed"),
         ("[speed]/[Δspeed]\n10 +10\n", 2, 4, "10 is out of range for change_in_speed"),
         ("[speed]/[Δspeed]\n10** 5\n", 2, 1, "bad cell"),
+        ("[speed]/[Δspeed]\n 30-10 5\n", 2, 2, "empty interval 30-10 for speed"),
+        ("[speed]/[Δspeed]\n10-5-0 5\n", 2, 1, "bad cell '10-5-0'"),
+        ("[speed]/[Δspeed]\n0-12 5\n", 2, 3, "12 is not on the grid for speed"),
+        ("[speed]/[Δspeed]\n·· 5\n", 2, 1, "bad cell '··'"),
+        ("[speed]/[Δspeed]\n10 0-5\n", 2, 4, "bad cell '0-5': expected an integer or ·"),
+        ("[speed]/[Δspeed]\n. .\n", 2, 3, "rule has no action"),
         ("[speed|speed]/[Δspeed]\n", 1, 1, "appears twice"),
         ("[speed]\n", 1, 1, "bad column line"),
     ],
     ids=["no-header", "unknown-column", "cells", "too-few", "bad-cell", "grid", "range",
-         "two-marks",
+         "two-marks", "empty-interval", "two-dashes", "interval-grid", "two-dots",
+         "action-interval", "no-action",
          "twice", "no-actions"],
 )  # fmt: skip
 def test_table_errors(schema: Schema, text: str, line: int, column: int, pattern: str) -> None:
@@ -134,26 +150,103 @@ def test_table_errors(schema: Schema, text: str, line: int, column: int, pattern
     assert (first.line, first.column) == (line, column)  # type: ignore[attr-defined]
 
 
-def test_rules_that_are_not_rows_are_named(schema: Schema) -> None:
+def test_intervals_and_dont_care_cells_export(schema: Schema) -> None:
     text = (
         "if ((speed is [10])) then ((change_in_speed is [5]) (change_in_angle is [0]))\n"
         "if ((speed is [10 20])) then ((change_in_speed is [5]) (change_in_angle is [0]))\n"
-        "if ((speed is [10]) (asonar_1 is 5)) then ((change_in_speed is [5]))\n"
+        "if ((speed is [10]) (asonar_1 is 50)) then ((change_in_speed is [5]))\n"
+    )
+    rs = parse(text, file="r.rule", schema=schema)
+    out = to_table(rs, schema)
+    assert out.splitlines() == [
+        "[speed|sonar_1]/[Δspeed|Δdirection]",
+        "10\t·\t+5\t0",
+        "10-20\t·\t+5\t0",
+        "10\t50\t+5\t·",
+    ]
+    assert from_table(out, schema) == rs
+
+
+def test_table_rows_give_the_columns_and_cells(schema: Schema) -> None:
+    rs = parse(
+        "if ((asonar_4 is [0 80]) (last_turn is [-10])) then ((change_in_angle is [10]))\n"
+        "strength 0.5\n",
+        schema=schema,
+    )
+    rows = table_rows(rs, schema)
+    assert rows.sensors == ("asonar_4", "last_turn")
+    assert rows.actions == ("change_in_speed", "change_in_angle")
+    assert rows.headings == ("sonar_4", "last_turn", "Δspeed", "Δdirection")
+    assert rows.cells == (("0-80", "-10", DONT_CARE, "+10"),)
+    assert rows.strength
+    assert sensor_cell(None) == action_cell(None) == "·"
+    names = table_rows(rs, schema, labels={}).headings  # no labels: the names head the columns
+    assert names == ("asonar_4", "last_turn", "change_in_speed", "change_in_angle")
+
+
+def test_negative_intervals(schema: Schema) -> None:
+    own = "sensor t -20..20 step 5\naction a -1 0 1\n"
+    rs = from_table(own + "[t]/[a]\n-10-10 -1\n-10--5 +1\n-20 0\n5-15 +1\n", schema)
+    assert [r.conditions for r in rs.rules] == [
+        (Condition("t", -10, 10),),
+        (Condition("t", -10, -5),),
+        (Condition("t", -20, -20),),
+        (Condition("t", 5, 15),),
+    ]
+    assert rs.rules[1].actions == (Action((Setting("a", 1),)),)
+    out = to_table(rs, schema)
+    assert out.splitlines()[2:] == ["[t]/[a]", "-10-10\t-1", "-10--5\t+1", "-20\t0", "5-15\t+1"]
+    assert from_table(out, schema) == rs
+
+
+def test_dont_care_cells_and_ascii_dot(schema: Schema) -> None:
+    a = from_table("[speed|sonar_4]/[Δspeed|Δdirection]\n· 0-80 · +10\n", schema)
+    b = from_table("[speed|sonar_4]/[Δspeed|Δdirection]\n.* 0-80 . +10\n", schema)
+    assert a == b
+    (rule,) = a.rules
+    assert rule.conditions == (Condition("asonar_4", 0, 80),)
+    assert rule.actions == (Action((Setting("change_in_angle", 10),)),)
+    t = read_table("[speed|sonar_4]/[Δspeed|Δdirection]\n.* 0-80 . +10\n", schema)
+    assert t.marks == ("*",)
+    # speed, which no rule mentions, is no column of the export
+    assert to_table(t.rule_set, schema, marks=t.marks).splitlines()[1:] == ["0-80*\t·\t+10"]
+    full = "[speed|sonar_4]/[Δspeed|Δdirection]\n5\t·\t+5\t·\n·*\t0-80\t·\t+10\n"
+    t = read_table(full, schema)
+    assert t.marks == ("", "*") and to_table(t.rule_set, schema, marks=t.marks) == full
+
+
+def test_rules_that_are_not_rows_are_named(schema: Schema) -> None:
+    text = (
+        "if ((speed is [10])) then ((change_in_speed is [5]))\n"
+        "if ((speed is [10 20])) then ((change_in_speed is [5]))\n"
+        "and then ((change_in_angle is 0))\n"
+        "if ((speed is [5])) then ((change_in_speed is [5]))\n"
+        "and then ((change_in_angle is 0)) and then ((change_in_angle is 10))\n"
     )
     rs = parse(text, file="r.rule")
     with pytest.raises(ErrorList) as info:
         to_table(rs, schema)
     msgs = [(e.line, e.message) for e in info.value.errors]
     assert msgs == [
-        (1, "rule 1 cannot be a table row: it leaves out asonar_1"),
-        (2, "rule 2 cannot be a table row: it leaves out asonar_1"),
-        (3, "rule 3 cannot be a table row: it does not set change_in_angle"),
+        (2, "rule 2 cannot be a table row: it is a sequence of 2 actions"),
+        (4, "rule 3 cannot be a table row: it is a sequence of 3 actions"),
     ]
-    seq = RuleSet(
-        (Rule((Condition("speed", 5, 5),), (Action((Setting("change_in_speed", 5),)),) * 2),)
-    )
-    with pytest.raises(RuleSemanticError, match="sequence of 2 actions"):
-        to_table(seq, schema)
+    unknown = RuleSet((Rule((Condition("sped", 5, 5),), (Action((Setting("go", 5),)),)),))
+    with pytest.raises(RuleSemanticError, match="rule 1 cannot be a table row: unknown sensor"):
+        to_table(unknown, schema)
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_single_action_rules_round_trip(data: st.DataObject) -> None:
+    schema = data.draw(schemas())
+    head = data.draw(rule_sets(schema, max_rules=0))
+    rs = head.with_rules(data.draw(st.lists(rules(schema, max_steps=1), max_size=8)))
+    text = to_table(rs, schema)
+    back = from_table(text, schema)
+    assert back == rs  # conditions, actions, strengths, header and declarations
+    assert [r.strength for r in back.rules] == [r.strength for r in rs.rules]
+    assert to_table(back, schema) == text
 
 
 @settings(max_examples=60, deadline=None)

@@ -200,14 +200,17 @@ def test_convert_names_a_rule_that_is_not_a_row_by_line(tmp_path: Path) -> None:
     p = tmp_path / "av.rule"
     p.write_text(
         "species a\ntask avoid\n\n"
-        "if ((asonar_4 is [0 50])) then ((change_in_speed is [5]) (change_in_angle is [0]))\n"
+        "if ((asonar_4 is [0 50])) then ((change_in_speed is [5]))\n"
+        "    and then ((change_in_angle is 0))\n"
         "if ((asonar_4 is [10])) then ((change_in_speed is [5]))\n"
+        "if ((asonar_4 is [20])) then ((change_in_speed is [5]))\n"
+        "    and then ((change_in_angle is 0))\n"
     )
     code, _, err = cli(["convert", str(p), "--to", "table"])
     assert code == 2
     assert err.splitlines() == [
-        f"{p}:4:1: rule at line 4 cannot be a table row: asonar_4 is an interval, not one value",
-        f"{p}:5:1: rule at line 5 cannot be a table row: it does not set change_in_angle",
+        f"{p}:4:1: rule at line 4 cannot be a table row: it is a sequence of 2 actions",
+        f"{p}:7:1: rule at line 7 cannot be a table row: it is a sequence of 2 actions",
     ]
 
 

@@ -237,11 +237,33 @@ def test_convert_table_to_rules_and_back(
     assert back.split() == ("species avoider\n" + TABLE).split()
 
 
+@pytest.mark.parametrize("name", ["avoid.rule", "track.rule"])
+def test_convert_seed_files_to_tables_and_back(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, name: str
+) -> None:
+    seed = Path(__file__).resolve().parents[2] / "rules" / name
+    t = tmp_path / "seed.table"
+    code, _, err = run(capsys, "convert", str(seed), "--to", "table", "-o", str(t))
+    assert code == 0, err
+    text = t.read_text()
+    assert "\t·\t" in text and re.search(r"\t0-\d+\t", text)  # don't care, intervals
+    back = tmp_path / "seed.rule"
+    code, _, err = run(capsys, "convert", str(t), "--to", "rule", "-o", str(back))
+    assert code == 0, err
+    assert parse_file(back) == parse_file(seed)
+    code, again, _ = run(capsys, "convert", str(back), "--to", "table")
+    assert (code, again) == (0, text)
+
+
 def test_convert_errors(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     r = tmp_path / "r.rule"
-    r.write_text("if ((speed is [5 10])) then ((change_in_speed is [5]))\n")
+    r.write_text(
+        "if ((speed is [5 10])) then ((change_in_speed is [5]))\n"
+        "if ((speed is [5])) then ((change_in_speed is [5])) and then ((change_in_angle is 0))\n"
+    )
     code, _, err = run(capsys, "convert", str(r), "--to", "table")
-    assert code == 2 and "cannot be a table row" in err and f"{r}:1:1" in err
+    assert code == 2 and f"{r}:1:" not in err
+    assert f"{r}:2:1: rule at line 2 cannot be a table row: it is a sequence of 2 actions" in err
     code, _, err = run(capsys, "convert", str(tmp_path / "none.table"), "--to", "rule")
     assert code == 2 and "no such file" in err
     with pytest.raises(SystemExit) as info:

@@ -1,14 +1,20 @@
-"""`zeigler show RUN`: summary of a run directory, best rules, bad input (issue 6)."""
+"""`zeigler show RUN`: summary of a run directory, best rules as the rule table, bad input."""
 
 from __future__ import annotations
 
+import io
 import json
 import shutil
 from pathlib import Path
 
 import pytest
+from rich.console import Console
 
+from rulelang.parser import parse, parse_file
+from rulelang.table import table_rows
 from zeigler.cli import main
+from zeigler.cli.show import rule_table
+from zeigler.robot_schema import robot_schema
 
 ROOT = Path(__file__).resolve().parents[2]
 SEEDS = [str(ROOT / "rules" / "avoid.rule"), str(ROOT / "rules" / "track.rule")]
@@ -47,6 +53,44 @@ def test_summary_and_best_rules(run_dir: Path, capsys: pytest.CaptureFixture[str
     assert f"{last[AVOID]['best_cr']:.1f}" in out
     assert "\x1b" not in out  # not a terminal: no escape codes
     assert snapshot(run_dir) == before  # show only reads
+
+
+def test_best_rules_as_the_rule_table(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The columns and cells ``zeigler convert --to table`` writes, headed by the rule
+    language's names, then the strength."""
+    rs = parse_file(run_dir / f"{TRACK}.rule")
+    rows = table_rows(rs, robot_schema(), labels={})
+    # only the sensors some rule mentions: the internal ones (time, steps) only if used
+    assert set(rows.sensors) == {c.sensor for r in rs.rules for c in r.conditions}
+    assert main(["show", str(run_dir)]) == 0
+    out = capsys.readouterr().out
+    block = out.split(f"{TRACK}.rule")[-1].splitlines()
+    n = len(rows.sensors)
+    header = next(ln for ln in block if ln.split()[:1] == [rows.headings[0]])
+    assert header.split() == [*rows.headings[:n], "/", *rows.headings[n:], "strength"]
+    table = block[block.index(header) + 1 :][: len(rs.rules)]
+    assert [ln.split() for ln in table] == [
+        [*cells, f"{r.strength:g}"] for cells, r in zip(rows.cells, rs.rules, strict=True)
+    ]
+
+
+def test_rule_table_shows_sequence_steps_below() -> None:
+    schema = robot_schema()
+    rs = parse(
+        "if ((speed is [5]) (asonar_4 is [0 40])) then ((change_in_speed is [5]))\n"
+        "and then ((change_in_angle is -10) (change_in_speed is 0)) strength 0.5\n"
+        "if ((asonar_1 is 220)) then ((change_in_angle is 10))\n",
+        schema=schema,
+    )
+    console = Console(width=120, file=io.StringIO())
+    console.print(rule_table(rs, schema))
+    lines = [ln.split() for ln in console.file.getvalue().splitlines()]  # type: ignore[attr-defined]
+    assert lines == [
+        ["speed", "asonar_1", "asonar_4", "/", "change_in_speed", "change_in_angle", "strength"],
+        ["5", "·", "0-40", "+5", "·", "0.5"],
+        ["and", "then", "0", "-10"],
+        ["·", "220", "·", "·", "+10", "0"],
+    ]
 
 
 def test_rules_format_prints_the_rule_language(

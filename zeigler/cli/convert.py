@@ -3,9 +3,10 @@
 ``--to table`` reads a rule file and writes a table; ``--to rule`` reads a
 table and writes a rule file. Nothing is lost either way: comments travel
 with their rules, and a table row's mark (``*``/``#``) becomes a ``# mark *``
-comment above the rule and back. A rule that is not a table row (an interval,
-a sensor left out, a sequence) is an error naming its line. Output goes to
-stdout, or atomically to ``-o OUT``.
+comment above the rule and back. Intervals are ``lo-hi`` cells and a sensor
+or action variable a rule leaves out is a ``·`` cell (docs/language.md §6); a
+rule whose action is a sequence of several actions is not a table row, an error
+naming its line. Output goes to stdout, or atomically to ``-o OUT``.
 """
 
 from __future__ import annotations

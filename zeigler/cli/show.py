@@ -9,10 +9,16 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from rulelang.ast import Condition, Rule, RuleSet
 from rulelang.errors import ZeiglerError
 from zeigler.cli._args import output_console
+
+if TYPE_CHECKING:
+    from rulelang.schema import Schema
+    from zeigler.run import RunSpec
+    from zeigler.rundir import RunDirectory
 
 HELP = "summarise a run directory: configuration, generations done, CR per species, best rules"
 
@@ -35,47 +41,49 @@ def _last_lines(lines: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return last
 
 
-def rule_table(rs: Any, schema: Any) -> Any:
-    """The rules in the dissertation's section 4.4.1 layout, as a rich table.
+def rule_table(rs: RuleSet, schema: Schema) -> Any:
+    """The rules as the section 4.4.1 table (docs/language.md §6), as a rich table.
 
-    One column per sensor, then ``/`` and one per action, each headed by its name
-    in the rule language (``speed asonar_1 … o_s_3 / change_in_speed
-    change_in_angle``; the internal sensors only when a rule uses them), then the
-    strength. A cell holds the exact value, ``lo-hi`` for an interval, ``·`` for
-    don't care; 220 (nothing seen) is dimmed. Action sequences show their steps
-    separated by ``;``.
+    Columns and cells are :func:`rulelang.table.table_rows`' (those ``zeigler convert
+    --to table`` writes), each column headed by its name in the rule language rather
+    than the dissertation's label, then the strength. Don't-care cells and 220 (nothing
+    seen) are dimmed, intervals highlighted. A later step of an action sequence, which
+    no table row holds, gets a row of its own below: ``and then`` and its action cells.
     """
     from rich.table import Table
     from rich.text import Text
 
-    used = {c.sensor for r in rs.rules for c in r.conditions}
-    internal = {"last_turn", "time", "steps"}
-    sensors = [n for n in schema.sensor_names if n not in internal or n in used]
+    from rulelang.table import table_rows
+
+    steps = [(r, k) for r in rs.rules for k in range(len(r.actions))]
+    one_step = rs.with_rules(Rule(r.conditions, (r.actions[k],)) for r, k in steps)
+    rows = table_rows(one_step, schema, labels={})  # no labels: each name heads its column
+    n = len(rows.sensors)
     nothing = {v.domain.extra[0] for v in schema.sensors if len(v.domain.extra) == 1}
     table = Table(show_edge=False, pad_edge=False, box=None, header_style="bold")
-    for n in sensors:
-        table.add_column(n, justify="right")
-    for k, n in enumerate(schema.action_names):
-        table.add_column(("/ " if k == 0 else "") + n, justify="right", style="cyan")
+    for j, heading in enumerate(rows.headings):
+        if j < n:
+            table.add_column(heading, justify="right")
+        else:
+            table.add_column(("/ " if j == n else "") + heading, justify="right", style="cyan")
     table.add_column("strength", justify="right", style="green")
-    for r in rs.rules:
-        cells: list[Any] = []
-        for n in sensors:
-            c = r.condition_for(n)
-            if c is None:
-                cells.append(Text("·", style="dim"))
-            elif c.lo == c.hi:
-                cells.append(Text(str(c.lo), style="dim" if c.lo in nothing else ""))
-            else:
-                cells.append(Text(f"{c.lo}-{c.hi}", style="yellow"))
-        for n in schema.action_names:
-            vals = [a.as_dict().get(n) for a in r.actions]
-            cells.append(
-                "; ".join("·" if v is None else (f"+{v}" if v > 0 else str(v)) for v in vals)
-            )
-        cells.append(f"{r.strength:g}")
-        table.add_row(*cells)
+    for (r, k), cells in zip(steps, rows.cells, strict=True):
+        if k:
+            table.add_row(*[""] * (n - 1), Text("and then", style="dim"), *cells[n:], "")
+            continue
+        styled = [
+            Text(cell, style=_style(r.condition_for(name), nothing))
+            for name, cell in zip(rows.sensors, cells, strict=False)
+        ]
+        table.add_row(*styled, *cells[n:], f"{r.strength:g}")
     return table
+
+
+def _style(c: Condition | None, nothing: set[int]) -> str:
+    """A sensor cell's style: dim for don't care and nothing seen, yellow for an interval."""
+    if c is None or (c.lo == c.hi and c.lo in nothing):
+        return "dim"
+    return "yellow" if c.lo != c.hi else ""
 
 
 def _highlight(text: str) -> Any:
@@ -87,58 +95,35 @@ def _highlight(text: str) -> Any:
     return Syntax(text, RuleLexer(), theme="ansi_dark", background_color="default")
 
 
-def _checked(rd: Any) -> tuple[dict[str, Any], dict[str, Any] | None]:
+def _checked(rd: RunDirectory) -> tuple[RunSpec, dict[str, Any] | None]:
     """The run's configuration and checkpoint (None before the first generation), both
-    checked as ``zeigler evolve --resume`` checks them (zeigler.runcheck)."""
-    from zeigler.cli.evolve import CHECKPOINT_VERSION, _sim_from_json, checked_config
-    from zeigler.config import ZeiglerConfig
-    from zeigler.robot_schema import robot_schema
-    from zeigler.runcheck import RunFacts, check_checkpoint
-    from zeigler.species import parse_species
+    checked as ``zeigler evolve --resume`` checks them (``zeigler.run``), nothing written."""
+    from zeigler.run import RunSpec, checked_config
 
-    cfg = checked_config(rd)
-    where = str(rd.run_file)
+    spec = RunSpec.from_json(checked_config(rd), str(rd.run_file))
     if not rd.has_checkpoint():
-        return cfg, None
+        return spec, None
     ck = rd.read_checkpoint()
-    if ck.get("version") != CHECKPOINT_VERSION:
-        raise ZeiglerError(
-            f"{rd.checkpoint_file}: not a checkpoint of this version "
-            f"(expected {CHECKPOINT_VERSION!r})"
-        )
-    sim = _sim_from_json(cfg["sim"])
-    schema = robot_schema(sim)
-    try:
-        species = [parse_species(s["text"], s["file"], schema) for s in cfg["species"]]
-        zeigler = ZeiglerConfig.from_json(cfg["zeigler"]).to_json()
-    except ZeiglerError as e:
-        raise ZeiglerError(f"{where}: {e.format()}") from None
-    facts = RunFacts(
-        tuple(s.name for s in species),
-        {s.name: s.seed.rules for s in species},
-        int(cfg["seed"]),
-        zeigler,
-        schema,
-    )
-    check_checkpoint(ck, facts, str(rd.checkpoint_file))
-    return cfg, ck
+    spec.check_checkpoint(ck, rd.checkpoint_file)
+    return spec, ck
 
 
-def _configuration_line(seed: Any, z: dict[str, Any], lines: list[dict[str, Any]]) -> str:
-    """The run's learner and its sizes, as ``config.json`` gives them; for the racing
-    learner also the robot-steps run so far (``history.jsonl``)."""
-    if z.get("model") == "racing":
-        rc = z.get("racing", {})
+def _configuration_line(spec: RunSpec, lines: list[dict[str, Any]]) -> str:
+    """The run's seed, its learner and the learner's sizes; for the racing learner also
+    the robot-steps run so far (``history.jsonl``)."""
+    z = spec.zeigler
+    if z.model == "racing":
+        rc = z.racing
         steps = sum(int(x.get("steps", 0)) for x in lines)
         return (
-            f"seed {seed}; model racing; screening pool {rc.get('screen_problems')}, "
-            f"confirmation pool {rc.get('confirm_problems')}; race "
-            f"{rc.get('episodes')} episodes a generation; {steps:,} robot-steps so far"
+            f"seed {spec.seed}; model racing; screening pool {rc.screen_problems}, "
+            f"confirmation pool {rc.confirm_problems}; race "
+            f"{rc.episodes} episodes a generation; {steps:,} robot-steps so far"
         )
     return (
-        f"seed {seed}; model {z.get('model')}; population {z.get('max_population')}; "
-        f"problem space {z.get('problem_space_size')}; problems {z.get('problems')} "
-        f"(re-test {z.get('retest_problems')})"
+        f"seed {spec.seed}; model {z.model}; population {z.max_population}; "
+        f"problem space {z.problem_space_size}; problems {z.problems} "
+        f"(re-test {z.retest_problems})"
     )
 
 
@@ -155,32 +140,28 @@ def run(args: argparse.Namespace) -> int:
         what = "not a directory" if path.exists() else "no such run directory"
         raise ZeiglerError(f"{path}: {what}")
     rd = RunDirectory.open(path)
-    cfg, ck = _checked(rd)
+    spec, ck = _checked(rd)
     lines: list[dict[str, Any]] = []
     generation = 0
-    resumed_plan: Any = None
+    planned = spec.generations
     if ck is not None:
         lines = list(ck["history_lines"])
         generation = int(ck["coevolution"]["generation"])
-        resumed_plan = ck.get("planned_generations")  # a resume may extend the plan
-    species = [(str(s["name"]), str(s["task"]), str(s["file"])) for s in cfg["species"]]
-    z = cfg["zeigler"]
-    seed = cfg["seed"]
-    planned = int(cfg["generations"])
-
-    if resumed_plan is not None:
-        planned = int(resumed_plan)
+        resumed = ck.get("planned_generations")  # a resume may extend the plan
+        if resumed is not None:
+            planned = int(resumed)
+    species = [(s.name, s.task, s.source) for s in spec.species]
     console = output_console()  # a pipe or file gets wide lines, a terminal its own width
     plural = "" if planned == 1 else "s"
     console.print(f"[bold]{rd.path}[/bold]: {generation} of {planned} generation{plural} done")
-    console.print(_configuration_line(seed, z, lines))
+    console.print(_configuration_line(spec, lines))
     last = _last_lines(lines)
     table = Table(title="species")
     for col in ("species", "task", "seed file", "best-so-far CR", "last CR", "rules", "master"):
         table.add_column(
             col, justify="right" if "CR" in col or col in ("rules", "master") else "left"
         )
-    names = [(n, t, f) for n, t, f in species]
+    names = list(species)
     if len(species) > 1:
         names.append((COLLABORATION, "combined", "(merged)"))
     schema = robot_schema()
