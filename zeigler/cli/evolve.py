@@ -21,7 +21,6 @@ from typing import TYPE_CHECKING, Any
 
 from rulelang.errors import ZeiglerError
 from zeigler.cli._args import positive, whole_number
-from zeigler.run import CHECKPOINT_VERSION, checked_config, sim_from_json
 from zeigler.runcheck import (
     MAX_EPISODES,
     MAX_GENERATIONS,
@@ -34,7 +33,7 @@ if TYPE_CHECKING:
     from zeigler.run import Run, RunSpec
 
 #: ``zeigler show`` checks a run directory with these, as a resume does
-__all__ = ["CHECKPOINT_VERSION", "add_arguments", "checked_config", "run"]
+__all__ = ["add_arguments", "run"]
 
 HELP = "evolve species from seed rule files (one Zeigler each) and their merged collaboration"
 
@@ -46,7 +45,6 @@ DEFAULT_GENERATIONS = 100
 #: (docs/results.md).
 DEFAULT_RACING_GENERATIONS = 30
 DEFAULT_SEED = 1
-_sim_from_json = sim_from_json  # zeigler show's name for it
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
