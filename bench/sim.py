@@ -1,4 +1,4 @@
-"""Benchmark: batched robot-steps per second vs the plain single-episode reference (issue 3).
+"""Benchmark: batched robot-steps per second vs the plain single-episode reference.
 
 Usage: ``.venv/bin/python bench/sim.py [--episodes 1000] [--ref-episodes 10] [--task combined]
 [--json]``. Counts a robot-step for every (episode, step) the controller is asked to act on;

@@ -1,4 +1,4 @@
-"""Benchmark: the simulator's hot kernels against reference copies, in the same run.
+"""Benchmark: the simulator's hot kernels against their references, in the same run.
 
 Usage: ``.venv/bin/python bench/sim_kernels.py [--repeat 7] [--json]`` (about 10 s).
 
@@ -6,12 +6,10 @@ Usage: ``.venv/bin/python bench/sim_kernels.py [--repeat 7] [--json]`` (about 10
   compacting walk) for the sonar (B episodes × 14 rays, length 200) and for the move
   check (one ray per episode, lengths 0..40), from robot states sampled on recorded
   reactive-controller trajectories, for B = 30, 60, 180, 1000; against the reference,
-  the compacting walk alone (``robotsim.sensors._walk_rays``, the code cast_rays always
-  used before). The forced merge is timed too: with the walk it shows where cast_rays
-  switches from one to the other.
+  the compacting walk alone (``robotsim.sensors._walk_rays``). The forced merge is timed
+  too: with the walk it shows where cast_rays switches from one to the other.
 * ``object_paths`` (``robotsim.target``) for B = 60, 180 at densities 0.1 and 0.3, against
-  REFERENCE_object_paths, the implementation it replaced (a copy, kept here only as
-  the reference).
+  the plain formulation its test holds it to (``tests/robotsim/target_oracle.py``).
 
 * the numba kernels (``robotsim._jit``, when numba is installed): ``jit_ms`` for the
   compiled ray walk and object path loop, and ``generate_scenarios`` as a whole with
@@ -35,6 +33,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,120 +42,13 @@ from robotsim import BatchSim, ReactiveController, SimConfig, _jit, generate_sce
 from robotsim.sensors import PaddedGrid, _jit_rays, _merge_rays, _walk_rays, cast_rays
 from robotsim.target import _FreeTest, _jit_paths, object_paths
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the tests' oracle
+from tests.robotsim.target_oracle import oracle_paths
+
 # The numpy code is the "current" figure; the kernels are called directly (JIT below).
 os.environ["ROBOTSIM_JIT"] = "0"
 JIT = _jit.AVAILABLE
 JIT_PATHS = JIT and _jit.trig_matches_numpy()
-
-_DEG = math.pi / 180.0
-_TINY = 1e-300
-
-
-# ---------------------------------------------------------------------------------------
-# REFERENCE implementations (not used by the simulator; kept to measure against).
-# ---------------------------------------------------------------------------------------
-
-
-def REFERENCE_object_paths(
-    occupancy: np.ndarray,
-    start: np.ndarray,
-    heading0: np.ndarray,
-    turn_noise: np.ndarray,
-    side_u: np.ndarray,
-    config: SimConfig,
-) -> tuple[np.ndarray, np.ndarray]:
-    """REFERENCE: robotsim.target.object_paths as it was before the rewrite (a copy)."""
-
-    def free_points(rows: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        m = config.object_wall_margin
-        inside = (x >= m) & (x <= config.maxx - m) & (y >= m) & (y <= config.maxy - m)
-        nr, nc = config.grid_shape
-        ix = (x // config.cell_size).astype(np.int64)
-        iy = (y // config.cell_size).astype(np.int64)
-        flat = np.take(occupancy.reshape(-1), (rows * nr + iy) * nc + ix, mode="clip")
-        return np.asarray(inside & ~flat)
-
-    b = start.shape[0]
-    t_max = config.max_step
-    rows = np.arange(b)
-    path = np.empty((b, t_max + 1, 2))
-    headings = np.empty((b, t_max + 1))
-    x = start[:, 0].astype(float).copy()
-    y = start[:, 1].astype(float).copy()
-    h = heading0.astype(float).copy()
-    rate = np.zeros(b)
-    v = config.object_speed
-    mt = config.object_max_turn
-    look = config.object_lookahead
-    pa = config.object_probe_angle
-    k = math.ceil(180.0 / mt)
-    fallback = np.array([0.0] + [s * j * mt for j in range(1, k + 1) for s in (1.0, -1.0)])
-    path[:, 0, 0], path[:, 0, 1], headings[:, 0] = x, y, h
-    probes = np.array([0.0] + [s * j * pa for j in (1, 2, 3) for s in (1.0, -1.0)])
-    fr = np.array((1.0 / 3.0, 2.0 / 3.0, 1.0))
-
-    def probe_free(sel: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        a = angle * _DEG
-        ca = (np.cos(a)[:, :, None] * fr * look).reshape(sel.size, -1)
-        sa = (np.sin(a)[:, :, None] * fr * look).reshape(sel.size, -1)
-        ok = free_points(sel[:, None], x[sel, None] + ca, y[sel, None] + sa)
-        return np.asarray(ok.reshape(angle.shape[0], angle.shape[1], fr.size).all(axis=2))
-
-    def step_free(rr: np.ndarray, xs: np.ndarray, ys: np.ndarray, hs: np.ndarray) -> np.ndarray:
-        ha = hs * _DEG
-        ca, sa = np.cos(ha), np.sin(ha)
-        px = np.stack([xs + v * ca, xs + 0.5 * v * ca])
-        py = np.stack([ys + v * sa, ys + 0.5 * v * sa])
-        ok = free_points(rr, px, py)
-        return np.asarray(ok[0] & ok[1])
-
-    n_side = probes.size - 1
-    swapped = np.arange(n_side)
-    swapped[0::2], swapped[1::2] = np.arange(n_side)[1::2], np.arange(n_side)[0::2]
-    side_order = (np.arange(n_side), swapped)
-    for t in range(t_max):
-        rate = np.minimum(
-            np.maximum(
-                config.object_turn_persistence * rate + config.object_turn_sd * turn_noise[:, t],
-                -mt,
-            ),
-            mt,
-        )
-        ahead = probe_free(rows, h[:, None] + probes[None, :1])[:, 0]
-        stuck = np.flatnonzero(~ahead)
-        if stuck.size:
-            free = probe_free(stuck, h[stuck, None] + probes[None, 1:])
-            left_first = side_u[stuck, t] < 0.5
-            order = np.where(left_first[:, None], *side_order)
-            ar = np.arange(stuck.size)
-            free_ordered = free[ar[:, None], order]
-            pick = order[ar, np.argmax(free_ordered, axis=1)]
-            side = np.sign(probes[1 + pick])
-            side = np.where(free_ordered.any(axis=1), side, np.where(left_first, 1.0, -1.0))
-            rate[stuck] = side * mt
-        new_h = h + rate
-        ok = step_free(rows, x, y, new_h)
-        first = np.zeros(b, dtype=np.int64)
-        any_ok = ok.copy()
-        blocked = np.flatnonzero(~ok)
-        if blocked.size:
-            cand = new_h[blocked, None] + fallback[None, 1:]
-            okb = step_free(blocked[:, None], x[blocked, None], y[blocked, None], cand)
-            any_ok[blocked] = okb.any(axis=1)
-            first[blocked] = 1 + np.argmax(okb, axis=1)
-            new_h[blocked] = np.where(
-                any_ok[blocked], cand[np.arange(blocked.size), first[blocked] - 1], h[blocked]
-            )
-        ha = new_h * _DEG
-        x = np.where(any_ok, x + v * np.cos(ha), x)
-        y = np.where(any_ok, y + v * np.sin(ha), y)
-        rate = np.where(any_ok & (first == 0), rate, 0.0)
-        h = np.mod(np.where(any_ok, new_h, h), 360.0)
-        path[:, t + 1, 0], path[:, t + 1, 1], headings[:, t + 1] = x, y, h
-    return path, headings
-
-
-# ---------------------------------------------------------------------------------------
 
 
 def race(fns: list[Callable[[], Any]], repeat: int, number: int) -> list[float]:
@@ -259,7 +151,7 @@ def bench_object(sizes: list[int], repeat: int, cfg: SimConfig) -> list[dict[str
             return object_paths(*args)
 
         def ref(args: tuple[Any, ...] = args) -> tuple[np.ndarray, np.ndarray]:
-            return REFERENCE_object_paths(*args)
+            return oracle_paths(*args)
 
         def jit(args: tuple[Any, ...] = args) -> tuple[np.ndarray, np.ndarray]:
             occ, start, heading, turn, side, cfg = args

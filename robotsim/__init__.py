@@ -21,6 +21,7 @@ from robotsim.controllers import (
     SingleFromBatch,
     StopController,
 )
+from robotsim.observation import ObservationLayout, Sensor, observation_layout
 from robotsim.reference import EpisodeResult, run_episode
 from robotsim.render import render_episode, render_gif
 from robotsim.streams import EpisodeStreams
@@ -41,10 +42,12 @@ __all__ = [
     "EpisodeStreams",
     "Failure",
     "GroupedController",
+    "ObservationLayout",
     "RandomController",
     "ReactiveController",
     "RobotSimEnv",
     "Scenarios",
+    "Sensor",
     "SimConfig",
     "SimConfigError",
     "SingleFromBatch",
@@ -54,6 +57,7 @@ __all__ = [
     "generate_scenarios",
     "get_task",
     "obs_names",
+    "observation_layout",
     "payoff",
     "progress",
     "render_episode",

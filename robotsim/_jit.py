@@ -17,7 +17,8 @@ Python functions below (correct, but slow: the simulator then uses its numpy cod
 ``cache=True`` keeps the machine code next to this file (``__pycache__``), or, where
 that is not writable (a read-only site-packages), in numba's user cache directory
 ``~/.cache/numba``; ``NUMBA_CACHE_DIR`` overrides both; with neither writable the
-kernels are compiled in every process (about 2 s).
+kernels are compiled in every process (about 2 s). The cache next to this file is
+dropped when a file of :data:`KERNEL_TYPES` changed (:mod:`robotsim._numba_cache`).
 """
 
 from __future__ import annotations
@@ -26,14 +27,24 @@ import math
 import os
 from collections.abc import Callable
 from functools import cache
+from pathlib import Path
 from types import ModuleType
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
+
+from robotsim import _numba_cache
+
+if TYPE_CHECKING:
+    from robotsim.observation import Columns
+    from robotsim.robot import ActionLimits, RobotArrays
+    from robotsim.sensors import ObjectParams, SonarParams
+    from robotsim.target import FreeSpace, ObjectMotion
 
 __all__ = [
     "ATAN2_MARGIN",
     "AVAILABLE",
+    "KERNEL_TYPES",
     "fused_enabled",
     "kernels_enabled",
     "loss_kernel",
@@ -44,6 +55,7 @@ __all__ = [
     "object_which_sure",
     "observe_kernel",
     "observe_row",
+    "state_row",
     "step_kernel",
     "step_row",
     "trig_matches_numpy",
@@ -64,6 +76,14 @@ def _import_numba() -> ModuleType | None:
 
 _numba = _import_numba()
 AVAILABLE = _numba is not None
+
+#: the files defining the named tuples the kernels take (``robotsim.observation.Columns``,
+#: ``robotsim.sensors.SonarParams`` …): the cached machine code depends on them too
+KERNEL_TYPES = tuple(
+    str(Path(__file__).with_name(f"{m}.py")) for m in ("observation", "robot", "sensors", "target")
+)
+if AVAILABLE:
+    _numba_cache.drop_stale(__file__, KERNEL_TYPES)
 
 _DEG = math.pi / 180.0
 _TINY = 1e-300
@@ -236,159 +256,156 @@ def walk_rays_kernel(
 
 
 @_njit_inline
-def _probe_free(
-    free: np.ndarray,
-    base: float,
-    ca: float,
-    sa: float,
-    x: float,
-    y: float,
-    fr: np.ndarray,
-    look: float,
-    lo: float,
-    hix: float,
-    hiy: float,
-    cs: float,
-    exact_div: bool,
-    nc: int,
-) -> bool:
-    """Every look-ahead point of one probe direction (cos ``ca``, sin ``sa``) is free."""
-    for j in range(fr.shape[0]):
-        px = ca * fr[j] * look + x
-        py = sa * fr[j] * look + y
-        if not _free(free, base, px, py, lo, hix, hiy, cs, exact_div, nc):
-            return False
-    return True
-
-
-@_njit_inline
-def _free(
-    free: np.ndarray,
-    base: float,
-    px: float,
-    py: float,
-    lo: float,
-    hix: float,
-    hiy: float,
-    cs: float,
-    exact_div: bool,
-    nc: int,
-) -> bool:
-    """``robotsim.target._FreeTest`` for one point: inside the margin box and a free cell."""
-    if not (px >= lo and py >= lo and px <= hix and py <= hiy):
+def _free(space: FreeSpace, base: float, px: float, py: float) -> bool:
+    """``robotsim.target._FreeTest`` for one point: inside the margin box and a free cell
+    (``space``: a ``robotsim.target.FreeSpace``)."""
+    lo, cs = space.lo, space.cell
+    if not (px >= lo and py >= lo and px <= space.hix and py <= space.hiy):
         return False
-    if exact_div:
+    if space.exact_div:
         fx = np.floor(px / cs)
         fy = np.floor(py / cs)
     else:
         fx = _floor_divide(px, cs)
         fy = _floor_divide(py, cs)
-    idx = fy * nc
+    idx = fy * space.cols
     idx += fx
     idx += base
     k = np.int64(idx)
-    return bool(free[min(max(k, 0), free.shape[0] - 1)])
+    return bool(space.free[min(max(k, 0), space.free.shape[0] - 1)])
 
 
-@_njit
-def object_paths_kernel(
-    free: np.ndarray,
-    base: np.ndarray,
-    lo: float,
-    hix: float,
-    hiy: float,
-    cs: float,
-    exact_div: bool,
-    nc: int,
+@_njit_inline
+def _probe_free(
+    space: FreeSpace, base: float, a: float, x: float, y: float, fr: np.ndarray, look: float
+) -> bool:
+    """Every look-ahead point of the probe along ``a`` (radians) is free."""
+    ca = np.cos(a)
+    sa = np.sin(a)
+    for j in range(fr.shape[0]):
+        px = ca * fr[j] * look + x
+        py = sa * fr[j] * look + y
+        if not _free(space, base, px, py):
+            return False
+    return True
+
+
+@_njit_inline
+def _object_turn(
+    space: FreeSpace,
+    base: float,
+    h: float,
+    x: float,
+    y: float,
+    rate: float,
+    left: int,
+    motion: ObjectMotion,
+) -> float:
+    """The turning rate after the look-ahead from ``(x, y)`` along heading ``h``: ``rate``
+    when the centre probe is free, else the table's turn for the free side probes and
+    the side tried first (``left``, the table offset)."""
+    fr, look, probes = motion.fractions, motion.lookahead, motion.probes
+    if _probe_free(space, base, h * _DEG, x, y, fr, look):
+        return rate
+    code = 0
+    for p in range(probes.shape[0]):
+        a = h + probes[p]
+        a *= _DEG
+        if _probe_free(space, base, a, x, y, fr, look):
+            code += 1 << p
+    return motion.turn_table[code + left]
+
+
+@_njit_inline
+def _step_to(
+    space: FreeSpace, base: float, h: float, x: float, y: float, v: float, half_v: float
+) -> tuple[bool, float, float]:
+    """Whether the step of ``v`` along heading ``h`` (degrees) ends, and passes its
+    midpoint, in free space; and its end point."""
+    a = h * _DEG
+    ca = np.cos(a)
+    sa = np.sin(a)
+    nx = ca * v + x
+    ny = sa * v + y
+    ok = _free(space, base, nx, ny) and _free(space, base, ca * half_v + x, sa * half_v + y)
+    return ok, nx, ny
+
+
+@_njit_inline
+def _object_move(
+    space: FreeSpace, base: float, h: float, new_h: float, x: float, y: float, motion: ObjectMotion
+) -> tuple[float, float, float, bool]:
+    """The next position and heading (before wrapping), and whether it is the chosen
+    heading ``new_h``: else the nearest free fallback heading, else waiting at ``h``."""
+    v, half_v, fallback = motion.speed, motion.half_speed, motion.fallback
+    ok, nx, ny = _step_to(space, base, new_h, x, y, v, half_v)
+    if ok:
+        return nx, ny, new_h, True
+    for j in range(fallback.shape[0]):
+        cand = new_h + fallback[j]
+        ok, ex, ey = _step_to(space, base, cand, x, y, v, half_v)
+        if ok:
+            return ex, ey, cand, False
+    return x, y, h, False
+
+
+@_njit_inline
+def _object_path(
+    space: FreeSpace,
+    base: float,
+    e: int,
     start: np.ndarray,
     heading0: np.ndarray,
     noise: np.ndarray,
     left_code: np.ndarray,
-    pers: float,
-    mt: float,
-    v: float,
-    half_v: float,
-    look: float,
-    fr: np.ndarray,
-    probes: np.ndarray,
-    turn_table: np.ndarray,
-    fallback: np.ndarray,
+    motion: ObjectMotion,
+    path: np.ndarray,
+    head: np.ndarray,
+) -> None:
+    """Episode ``e``'s path and headings (:func:`object_paths_kernel`)."""
+    pers, mt = motion.persistence, motion.max_turn
+    x = start[e, 0]
+    y = start[e, 1]
+    h = heading0[e]
+    path[e, 0, 0] = x
+    path[e, 0, 1] = y
+    head[e, 0] = h
+    rate = 0.0
+    for t in range(noise.shape[1]):
+        rate = _min(_max(pers * rate + noise[e, t], -mt), mt)
+        rate = _object_turn(space, base, h, x, y, rate, left_code[e, t], motion)
+        x, y, new_h, chosen = _object_move(space, base, h, h + rate, x, y, motion)
+        if not chosen:
+            rate = 0.0
+        h = numpy_mod(new_h, 360.0)
+        path[e, t + 1, 0] = x
+        path[e, t + 1, 1] = y
+        head[e, t + 1] = h
+
+
+@_njit
+def object_paths_kernel(
+    space: FreeSpace,
+    base: np.ndarray,
+    start: np.ndarray,
+    heading0: np.ndarray,
+    noise: np.ndarray,
+    left_code: np.ndarray,
+    motion: ObjectMotion,
     path: np.ndarray,
     head: np.ndarray,
 ) -> None:
     """``robotsim.target.object_paths``'s step loop for each episode in turn.
 
-    Writes ``path`` ``(B, T+1, 2)`` and ``head`` ``(B, T+1)``. ``noise`` is
-    ``object_turn_sd * turn_noise`` and ``left_code`` the table offset of the side
-    tried first, both ``(B, T)`` as the numpy code makes them; ``free``, ``base`` and
-    the box are the ``_FreeTest``'s. Every value is computed as there:
-    ``(cos(a) * fr) * look + x`` for the probes, ``cos(a) * v + x`` for the step.
+    Writes ``path`` ``(B, T+1, 2)`` and ``head`` ``(B, T+1)``. ``space`` (a
+    ``robotsim.target.FreeSpace``) and ``base`` are the ``_FreeTest``'s; ``noise`` is
+    ``object_turn_sd * turn_noise`` and ``left_code`` the table offset of the side tried
+    first, both ``(B, T)`` as the numpy code makes them; ``motion`` is a
+    ``robotsim.target.ObjectMotion``. Every value is computed as there: ``(cos(a) * fr)
+    * look + x`` for the probes, ``cos(a) * v + x`` for the step.
     """
-    n_ep = start.shape[0]
-    t_max = noise.shape[1]
-    for e in range(n_ep):
-        be = base[e]
-        x = start[e, 0]
-        y = start[e, 1]
-        h = heading0[e]
-        path[e, 0, 0] = x
-        path[e, 0, 1] = y
-        head[e, 0] = h
-        rate = 0.0
-        for t in range(t_max):
-            rate = _min(_max(pers * rate + noise[e, t], -mt), mt)
-            a = h * _DEG
-            ca = np.cos(a)
-            sa = np.sin(a)
-            if not _probe_free(free, be, ca, sa, x, y, fr, look, lo, hix, hiy, cs, exact_div, nc):
-                code = 0
-                for p in range(probes.shape[0]):
-                    a = h + probes[p]
-                    a *= _DEG
-                    ca = np.cos(a)
-                    sa = np.sin(a)
-                    if _probe_free(
-                        free, be, ca, sa, x, y, fr, look, lo, hix, hiy, cs, exact_div, nc
-                    ):
-                        code += 1 << p
-                rate = turn_table[code + left_code[e, t]]
-            new_h = h + rate
-            ha = new_h * _DEG
-            ca = np.cos(ha)
-            sa = np.sin(ha)
-            nx = ca * v + x
-            ny = sa * v + y
-            ok = _free(free, be, nx, ny, lo, hix, hiy, cs, exact_div, nc) and _free(
-                free, be, ca * half_v + x, sa * half_v + y, lo, hix, hiy, cs, exact_div, nc
-            )
-            if not ok:
-                got = False
-                for j in range(fallback.shape[0]):
-                    cand = new_h + fallback[j]
-                    cang = cand * _DEG
-                    ca = np.cos(cang)
-                    sa = np.sin(cang)
-                    ex = ca * v + x
-                    ey = sa * v + y
-                    if _free(free, be, ex, ey, lo, hix, hiy, cs, exact_div, nc) and _free(
-                        free, be, ca * half_v + x, sa * half_v + y, lo, hix, hiy, cs, exact_div, nc
-                    ):
-                        got = True
-                        nx = ex
-                        ny = ey
-                        new_h = cand
-                        break
-                if not got:
-                    nx = x
-                    ny = y
-                    new_h = h
-                rate = 0.0
-            h = numpy_mod(new_h, 360.0)
-            x = nx
-            y = ny
-            path[e, t + 1, 0] = x
-            path[e, t + 1, 1] = y
-            head[e, t + 1] = h
+    for e in range(start.shape[0]):
+        _object_path(space, base[e], e, start, heading0, noise, left_code, motion, path, head)
 
 
 @_njit
@@ -565,6 +582,17 @@ def _ray(
 
 
 @_njit_inline
+def state_row(obs: np.ndarray, i: int, t: int, cols: Columns, robot: RobotArrays) -> None:
+    """``robotsim.observation.ObservationLayout.write_state`` for episode ``i``: the columns
+    computed from the robot's state (``robot``: a ``robotsim.robot.RobotArrays``) at
+    step ``t``, at the layout's ``cols`` (``robotsim.observation.Columns``)."""
+    obs[i, cols.speed] = robot.speed[i]
+    obs[i, cols.last_turn] = robot.last_turn[i]
+    obs[i, cols.time] = t
+    obs[i, cols.steps] = robot.moved[i]
+
+
+@_njit_inline
 def observe_row(
     flat: np.ndarray,
     plane: int,
@@ -573,12 +601,7 @@ def observe_row(
     i: int,
     r: int,
     t: int,
-    x: np.ndarray,
-    y: np.ndarray,
-    heading: np.ndarray,
-    speed: np.ndarray,
-    last_turn: np.ndarray,
-    moved: np.ndarray,
+    robot: RobotArrays,
     ray_offsets: np.ndarray,
     rays_per_cell: int,
     normals: np.ndarray,
@@ -586,10 +609,8 @@ def observe_row(
     ni: int,
     nt: int,
     object_path: np.ndarray,
-    sonar: np.ndarray,
-    step: float,
-    no_obstacle: int,
-    n_object: int,
+    sonar: SonarParams,
+    cols: Columns,
     obs: np.ndarray,
     offset: np.ndarray,
     rays: tuple,
@@ -606,13 +627,10 @@ def observe_row(
     half of the time makes this worth it.
     """
     ns = ray_offsets.shape[0] // rays_per_cell
-    rng = sonar[0]
-    sd = sonar[1]
-    miss = sonar[2]
-    ghost_p = sonar[3]
-    xi = x[i]
-    yi = y[i]
-    hi = heading[i]
+    rng = sonar.max_range
+    xi = robot.x[i]
+    yi = robot.y[i]
+    hi = robot.heading[i]
     ray_d, ray_xy = rays[1], rays[4]
     same_pos = use_rays and ray_xy[i, 0] == xi and ray_xy[i, 1] == yi
     k = 0
@@ -627,21 +645,35 @@ def observe_row(
                 v = _walk_one(flat, plane, stride, c, i, xi, yi, np.cos(a), np.sin(a), rng)
             d = v if j == 0 else _min(d, v)
             k += 1
-        seen = np.isfinite(d)
-        real = seen and uniforms[ni, nt, s] >= miss
-        ghost = uniforms[ni, nt, ns + s] < ghost_p and not seen
-        noisy = d + sd * normals[ni, nt, s] if real else 0.0
-        if ghost:
-            noisy = uniforms[ni, nt, 2 * ns + s] * rng
-        obs[i, 1 + s] = _quantise(noisy, real or ghost, step, rng, no_obstacle)
+        obs[i, cols.sonar + s] = _sonar_reading(d, s, normals, uniforms, ni, nt, sonar, cols)
     if use_rays:
         ray_xy[i, 0] = xi
         ray_xy[i, 1] = yi
     _object_offset(xi, yi, object_path[i, t, 0], object_path[i, t, 1], r, offset)
-    obs[i, 0] = speed[i]
-    obs[i, 1 + ns + n_object] = last_turn[i]
-    obs[i, 2 + ns + n_object] = t
-    obs[i, 3 + ns + n_object] = moved[i]
+    state_row(obs, i, t, cols, robot)
+
+
+@_njit_inline
+def _sonar_reading(
+    d: float,
+    s: int,
+    normals: np.ndarray,
+    uniforms: np.ndarray,
+    ni: int,
+    nt: int,
+    sonar: SonarParams,
+    cols: Columns,
+) -> int:
+    """Sonar cell ``s``'s reading of true distance ``d`` (``inf``: nothing in range): a
+    miss, Gaussian noise or a ghost (``robotsim.sensors.apply_sonar_noise``), quantised."""
+    rng = sonar.max_range
+    seen = np.isfinite(d)
+    real = seen and uniforms[ni, nt, cols.sonar_miss + s] >= sonar.miss_prob
+    ghost = uniforms[ni, nt, cols.sonar_ghost + s] < sonar.ghost_prob and not seen
+    noisy = d + sonar.noise_sd * normals[ni, nt, cols.sonar_normals + s] if real else 0.0
+    if ghost:
+        noisy = uniforms[ni, nt, cols.ghost_distance + s] * rng
+    return _quantise(noisy, real or ghost, sonar.step, rng, sonar.no_obstacle)
 
 
 @_njit
@@ -652,32 +684,27 @@ def observe_kernel(
     c: float,
     idx: np.ndarray,
     t: int,
-    x: np.ndarray,
-    y: np.ndarray,
-    heading: np.ndarray,
-    speed: np.ndarray,
-    last_turn: np.ndarray,
-    moved: np.ndarray,
+    robot: RobotArrays,
     ray_offsets: np.ndarray,
     rays_per_cell: int,
     normals: np.ndarray,
     uniforms: np.ndarray,
     object_path: np.ndarray,
-    sonar: np.ndarray,
-    step: float,
-    no_obstacle: int,
-    n_object: int,
+    sonar: SonarParams,
+    cols: Columns,
     obs: np.ndarray,
     offset: np.ndarray,
 ) -> None:
     """``robotsim.batch.BatchSim.observe``'s numpy code for rows ``idx`` at time ``t``,
     but the object sensors (:func:`object_obs_kernel` after numpy's ``arctan2``).
 
-    Writes the observation rows of ``obs`` and the object's offsets (``dy``, ``dx``,
-    distance) into ``offset`` ``(3, len(idx))``. ``sonar`` is ``(range_of_sensor,
-    noise_sd, miss_prob, ghost_prob)`` as floats. Each sonar ray is the walk
-    (:func:`_walk_one`) along ``cos((h + offset) * DEG)``; a cell reads the least of its
-    rays, then noise and :func:`_quantise` as in the numpy code (docs/design.md §2).
+    Writes the observation rows of ``obs`` at the layout's ``cols``
+    (``robotsim.observation.Columns``) and the object's offsets (``dy``, ``dx``,
+    distance) into ``offset`` ``(3, len(idx))``. ``robot`` is a
+    ``robotsim.robot.RobotArrays``, ``sonar`` a ``robotsim.sensors.SonarParams``. Each
+    sonar ray is the walk (:func:`_walk_one`) along ``cos((h + offset) * DEG)``; a cell
+    reads the least of its rays, then noise and :func:`_quantise` as in the numpy code
+    (docs/design.md §2).
     """
     none = np.zeros((0, 0))
     rays = (none, none, none, none, none)
@@ -691,12 +718,7 @@ def observe_kernel(
             i,
             r,
             t,
-            x,
-            y,
-            heading,
-            speed,
-            last_turn,
-            moved,
+            robot,
             ray_offsets,
             rays_per_cell,
             normals,
@@ -705,9 +727,7 @@ def observe_kernel(
             t,
             object_path,
             sonar,
-            step,
-            no_obstacle,
-            n_object,
+            cols,
             obs,
             offset,
             rays,
@@ -724,23 +744,19 @@ def object_obs_row(
     uniforms: np.ndarray,
     ni: int,
     nt: int,
-    objsens: np.ndarray,
-    ns: int,
-    step: float,
-    no_obstacle: int,
+    objs: ObjectParams,
+    cols: Columns,
     obs: np.ndarray,
 ) -> None:
     """The object-sensor columns of ``obs[i]`` when sensor ``which`` (-1: none) sees the
     object at ``dist``: misses, noise (``normals[ni, nt]``, ``uniforms[ni, nt]``),
-    :func:`_quantise`."""
-    no = int(objsens[0])
-    rng = objsens[3]
-    sd = objsens[4]
-    miss = objsens[5]
-    for q in range(no):
-        real = which == q and uniforms[ni, nt, 3 * ns + q] >= miss
-        noisy = dist + sd * normals[ni, nt, ns + q] if real else 0.0
-        obs[i, 1 + ns + q] = _quantise(noisy, real, step, rng, no_obstacle)
+    :func:`_quantise` (``objs``: a ``robotsim.sensors.ObjectParams``)."""
+    for q in range(objs.n):
+        real = which == q and uniforms[ni, nt, cols.object_miss + q] >= objs.miss_prob
+        noisy = dist + objs.noise_sd * normals[ni, nt, cols.object_normals + q] if real else 0.0
+        obs[i, cols.objects + q] = _quantise(
+            noisy, real, objs.step, objs.max_range, objs.no_obstacle
+        )
 
 
 @_njit
@@ -752,26 +768,20 @@ def object_obs_kernel(
     offset: np.ndarray,
     normals: np.ndarray,
     uniforms: np.ndarray,
-    objsens: np.ndarray,
-    ns: int,
-    step: float,
-    no_obstacle: int,
+    objs: ObjectParams,
+    cols: Columns,
     obs: np.ndarray,
 ) -> None:
     """The object-sensor columns of ``obs`` for rows ``idx``: :func:`_object_which` with
-    ``atan = np.arctan2(offset[0], offset[1])``, misses, noise, :func:`_quantise`.
-
-    ``objsens`` is ``(n, width, 0.5 * n * width, range, noise_sd, miss_prob)``.
-    """
-    no = int(objsens[0])
-    w = objsens[1]
-    half = objsens[2]
-    rng = objsens[3]
+    ``atan = np.arctan2(offset[0], offset[1])``, misses, noise, :func:`_quantise`
+    (``objs``: a ``robotsim.sensors.ObjectParams``)."""
     for r in range(idx.shape[0]):
         i = idx[r]
         dist = offset[2, r]
-        which = _object_which(atan[r], heading[i], dist, no, w, half, rng)
-        object_obs_row(i, which, dist, normals, uniforms, i, t, objsens, ns, step, no_obstacle, obs)
+        which = _object_which(
+            atan[r], heading[i], dist, objs.n, objs.width, objs.half, objs.max_range
+        )
+        object_obs_row(i, which, dist, normals, uniforms, i, t, objs, cols, obs)
 
 
 @_njit_inline
@@ -792,9 +802,8 @@ def step_row(
     t: int,
     act_speed: float,
     act_angle: float,
-    limits: np.ndarray,
-    max_speed: int,
-    kin: tuple,
+    limits: ActionLimits,
+    robot: RobotArrays,
     robot_start: np.ndarray,
     fail_on_collision: np.ndarray,
     ends: tuple,
@@ -804,17 +813,17 @@ def step_row(
     offset: np.ndarray,
 ) -> None:
     """:func:`step_kernel` for episode ``i`` with the action ``(act_speed, act_angle)``
-    (``clipped`` and ``offset`` column/row ``r``); ``kin`` is ``(x, y, heading, speed,
-    last_turn, moved, distance, max_disp, bumps)``, ``ends`` ``(active, failure,
-    survived, end_step, collision_point)`` (a call of more than 30 arguments could not be
-    inlined)."""
-    x, y, heading, speed, last_turn, moved, distance, max_disp, bumps = kin
+    (``clipped`` and ``offset`` column/row ``r``); ``limits`` is a
+    ``robotsim.robot.ActionLimits``, ``robot`` a ``robotsim.robot.RobotArrays``,
+    ``ends`` ``(active, failure, survived, end_step, collision_point)`` (a call of more
+    than 30 arguments could not be inlined)."""
+    x, y, heading, speed, last_turn, moved, distance, max_disp, bumps = robot
     active, failure, survived, end_step, collision_point = ends
-    a0 = _snap(act_speed, limits[0])
-    a1 = _snap(act_angle, limits[1])
+    a0 = _snap(act_speed, limits.change_in_speed)
+    a1 = _snap(act_angle, limits.max_angle_change)
     clipped[r, 0] = a0
     clipped[r, 1] = a1
-    sp = min(max(speed[i] + a0, 0), max_speed)
+    sp = min(max(speed[i] + a0, 0), limits.max_speed)
     hd = numpy_mod(heading[i] + np.float64(a1), 360.0)
     heading[i] = hd
     last_turn[i] = a1
@@ -860,24 +869,11 @@ def step_kernel(
     idx: np.ndarray,
     t: int,
     actions: np.ndarray,
-    limits: np.ndarray,
-    max_speed: int,
-    x: np.ndarray,
-    y: np.ndarray,
-    heading: np.ndarray,
-    speed: np.ndarray,
-    last_turn: np.ndarray,
-    moved: np.ndarray,
-    distance: np.ndarray,
-    max_disp: np.ndarray,
-    bumps: np.ndarray,
+    limits: ActionLimits,
+    robot: RobotArrays,
     robot_start: np.ndarray,
     fail_on_collision: np.ndarray,
-    active: np.ndarray,
-    failure: np.ndarray,
-    survived: np.ndarray,
-    end_step: np.ndarray,
-    collision_point: np.ndarray,
+    ends: tuple,
     object_path: np.ndarray,
     collision_code: int,
     clipped: np.ndarray,
@@ -886,14 +882,13 @@ def step_kernel(
     """``robotsim.batch.BatchSim.step``'s numpy code for rows ``idx`` at step ``t``, but
     the loss test (:func:`loss_kernel` after numpy's ``arctan2``).
 
-    ``actions`` are the float64 ``(B, 2)`` actions, ``limits`` ``(change_in_speed,
-    max_angle_change)``; the clipped actions go to ``clipped`` ``(len(idx), 2)``. Per
-    row: clip and apply the action, walk the swept segment (:func:`_walk_one`), then
-    stop (collision or bump) or move, and the distance bookkeeping; the object's offset
-    at ``t + 1`` goes to ``offset`` as in :func:`observe_kernel`.
+    ``actions`` are the float64 ``(B, 2)`` actions, ``limits`` a
+    ``robotsim.robot.ActionLimits``; the clipped actions go to ``clipped`` ``(len(idx),
+    2)``. Per row (:func:`step_row`): clip and apply the action, walk the swept segment
+    (:func:`_walk_one`), then stop (collision or bump) or move, and the distance
+    bookkeeping; the object's offset at ``t + 1`` goes to ``offset`` as in
+    :func:`observe_kernel`.
     """
-    kin = (x, y, heading, speed, last_turn, moved, distance, max_disp, bumps)
-    ends = (active, failure, survived, end_step, collision_point)
     for r in range(idx.shape[0]):
         i = idx[r]
         step_row(
@@ -907,8 +902,7 @@ def step_kernel(
             actions[i, 0],
             actions[i, 1],
             limits,
-            max_speed,
-            kin,
+            robot,
             robot_start,
             fail_on_collision,
             ends,
@@ -926,26 +920,24 @@ def loss_kernel(
     heading: np.ndarray,
     atan: np.ndarray,
     offset: np.ndarray,
-    objsens: np.ndarray,
+    objs: ObjectParams,
     fail_on_loss: np.ndarray,
-    active: np.ndarray,
-    failure: np.ndarray,
-    survived: np.ndarray,
-    end_step: np.ndarray,
+    ends: tuple,
     lost_code: int,
 ) -> None:
     """The loss test of :func:`step_kernel`'s rows: an active row with ``fail_on_loss``
-    whose object no sensor sees (:func:`_object_which`) ends with ``lost_code`` at ``t``."""
-    no = int(objsens[0])
-    w = objsens[1]
-    half = objsens[2]
-    rng = objsens[3]
+    whose object no sensor sees (:func:`_object_which`) ends with ``lost_code`` at ``t``
+    (``ends`` as :func:`step_row`'s)."""
+    active, failure, survived, end_step, _ = ends
     for r in range(idx.shape[0]):
         i = idx[r]
         if (
             active[i]
             and fail_on_loss[i]
-            and _object_which(atan[r], heading[i], offset[2, r], no, w, half, rng) < 0
+            and _object_which(
+                atan[r], heading[i], offset[2, r], objs.n, objs.width, objs.half, objs.max_range
+            )
+            < 0
         ):
             active[i] = False
             failure[i] = lost_code

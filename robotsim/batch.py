@@ -24,15 +24,18 @@ import numpy as np
 
 from robotsim.config import SimConfig
 from robotsim.controllers import BatchController
-from robotsim.robot import apply_action, clip_actions
+from robotsim.observation import observation_layout
+from robotsim.robot import RobotArrays, action_limits, apply_action, clip_actions
 from robotsim.sensors import (
     PaddedGrid,
     apply_object_noise,
     apply_sonar_noise,
     cast_rays,
     fused_kernels,
+    object_params,
     object_view,
     quantise,
+    sonar_params,
 )
 from robotsim.streams import EpisodeStreams
 from robotsim.tasks import Failure, Task, get_task, payoff, progress
@@ -107,6 +110,9 @@ class BatchSim:
     :meth:`step`); built from :class:`~robotsim.world.Worlds` (no noise arrays) it
     holds the state and the results of a loop that draws the noise itself (the
     compiled episode loop of ``zeigler.episodes``), and :meth:`observe` refuses.
+
+    The robots' state arrays (``x`` … ``bumps``) are also :attr:`robot`, a
+    :class:`~robotsim.robot.RobotArrays` of the very same arrays, as the kernels take it.
     """
 
     def __init__(
@@ -118,20 +124,11 @@ class BatchSim:
         record: bool = False,
     ) -> None:
         self.config = config
+        self.layout = observation_layout(config)
         self.sc = scenarios
         b = scenarios.n_episodes
         self.n = b
-        if isinstance(task, str | Task):
-            self.tasks: tuple[Task, ...] = (get_task(task),) * b
-        else:
-            self.tasks = tuple(get_task(t) for t in task)
-            if len(self.tasks) != b:
-                raise ValueError(f"{len(self.tasks)} tasks for {b} episodes")
-        #: per-episode task flags (episodes of different tasks can share a batch)
-        self.fail_on_collision = np.array([t.fail_on_collision for t in self.tasks], dtype=bool)
-        self.fail_on_loss = np.array([t.fail_on_loss for t in self.tasks], dtype=bool)
-        self.needs_distance = np.array([t.needs_distance for t in self.tasks], dtype=bool)
-        self._any_loss = bool(self.fail_on_loss.any())
+        self._set_tasks(task)
         self.grid = PaddedGrid(scenarios.occupancy, config.cell_size)
         self.x = scenarios.robot_start[:, 0].astype(float).copy()
         self.y = scenarios.robot_start[:, 1].astype(float).copy()
@@ -139,38 +136,35 @@ class BatchSim:
         self.speed = np.full(b, config.initial_speed, dtype=np.int64)
         self.last_turn = np.zeros(b, dtype=np.int64)
         self.moved = np.zeros(b, dtype=np.int64)
+        self.distance = np.zeros(b)
+        self.max_disp = np.zeros(b)
+        self.bumps = np.zeros(b, dtype=np.int64)
+        self.robot = RobotArrays(
+            self.x,
+            self.y,
+            self.heading,
+            self.speed,
+            self.last_turn,
+            self.moved,
+            self.distance,
+            self.max_disp,
+            self.bumps,
+        )
         self.t = 0
         self.active = np.ones(b, dtype=bool)
         self.failure = np.zeros(b, dtype=np.int8)
         self.survived = np.zeros(b, dtype=np.int64)
-        self.distance = np.zeros(b)
-        self.max_disp = np.zeros(b)
-        self.bumps = np.zeros(b, dtype=np.int64)
-        self.obs = np.zeros((b, config.n_obs), dtype=np.int64)
+        self.obs = np.zeros((b, self.layout.n_obs), dtype=np.int64)
+        self.collision_point = np.full((b, 2), np.nan)
+        self.end_step = np.full(b, config.max_step, dtype=np.int64)
+        #: the episodes' ends as the kernels take them (robotsim._jit.step_row)
+        self.ends = (self.active, self.failure, self.survived, self.end_step, self.collision_point)
         self._ray_offsets = np.array(config.ray_offsets)
-        #: float parameters of the fused kernels (robotsim._jit.observe_kernel, step_kernel)
-        self._sonar_par = np.array(
-            [
-                config.range_of_sensor,
-                config.sonar_noise_sd,
-                config.sonar_miss_prob,
-                config.sonar_ghost_prob,
-            ],
-            dtype=np.float64,
-        )
-        no, w = config.no_of_object_sensors, config.object_sensor_width
-        self._object_par = np.array(
-            [
-                no,
-                w,
-                0.5 * no * w,
-                config.object_sensor_range,
-                config.object_noise_sd,
-                config.object_miss_prob,
-            ],
-            dtype=np.float64,
-        )
-        self._limits = np.array([config.change_in_speed, config.max_angle_change], dtype=float)
+        #: parameters of the fused kernels (robotsim._jit.observe_kernel, step_kernel)
+        self.sonar_params = sonar_params(config)
+        self.object_params = object_params(config)
+        self.limits = action_limits(config)
+        self.columns = self.layout.columns
         # The kernels read the scenario arrays as float64 (as the numpy code computes).
         self._fusable = isinstance(scenarios, Scenarios) and all(
             a.dtype == np.float64
@@ -182,18 +176,36 @@ class BatchSim:
             )
         )
         self.record = record
-        self.collision_point = np.full((b, 2), np.nan)
-        self.end_step = np.full(b, config.max_step, dtype=np.int64)
         if record:
-            t1 = config.max_step + 1
-            self.rec_robot = np.full((b, t1, 2), np.nan)
-            self.rec_heading = np.full((b, t1), np.nan)
-            self.rec_speed = np.full((b, t1), -1, dtype=np.int64)
-            self.rec_obs = np.full((b, t1, config.n_obs), -1, dtype=np.int64)
-            self.rec_actions = np.zeros((b, config.max_step, 2), dtype=np.int64)
-            self.rec_robot[:, 0, 0], self.rec_robot[:, 0, 1] = self.x, self.y
-            self.rec_heading[:, 0] = self.heading
-            self.rec_speed[:, 0] = self.speed
+            self._start_recording()
+
+    def _set_tasks(self, task: str | Task | Sequence[str | Task]) -> None:
+        """Each episode's task and the per-episode task flags (episodes of different
+        tasks can share a batch)."""
+        b = self.n
+        if isinstance(task, str | Task):
+            self.tasks: tuple[Task, ...] = (get_task(task),) * b
+        else:
+            self.tasks = tuple(get_task(t) for t in task)
+            if len(self.tasks) != b:
+                raise ValueError(f"{len(self.tasks)} tasks for {b} episodes")
+        self.fail_on_collision = np.array([t.fail_on_collision for t in self.tasks], dtype=bool)
+        self.fail_on_loss = np.array([t.fail_on_loss for t in self.tasks], dtype=bool)
+        self.needs_distance = np.array([t.needs_distance for t in self.tasks], dtype=bool)
+        self._any_loss = bool(self.fail_on_loss.any())
+
+    def _start_recording(self) -> None:
+        """The record arrays (:class:`Trajectories`), their first row the start."""
+        b, c = self.n, self.config
+        t1 = c.max_step + 1
+        self.rec_robot = np.full((b, t1, 2), np.nan)
+        self.rec_heading = np.full((b, t1), np.nan)
+        self.rec_speed = np.full((b, t1), -1, dtype=np.int64)
+        self.rec_obs = np.full((b, t1, self.layout.n_obs), -1, dtype=np.int64)
+        self.rec_actions = np.zeros((b, c.max_step, 2), dtype=np.int64)
+        self.rec_robot[:, 0, 0], self.rec_robot[:, 0, 1] = self.x, self.y
+        self.rec_heading[:, 0] = self.heading
+        self.rec_speed[:, 0] = self.speed
 
     @property
     def done(self) -> bool:
@@ -206,18 +218,23 @@ class BatchSim:
         idx = np.flatnonzero(self.active) if rows is None else np.asarray(rows, dtype=np.int64)
         if idx.size == 0:
             return self.obs
-        sc = self.sc
-        if not isinstance(sc, Scenarios):
+        if not isinstance(self.sc, Scenarios):
             raise TypeError("a BatchSim built from Worlds has no noise arrays to observe with")
-        c = self.config
-        t = min(self.t, c.max_step)
+        t = min(self.t, self.config.max_step)
         jit = fused_kernels() if self._fusable else None
         if jit is not None and (rows is None or (idx.min() >= 0 and idx.max() < self.n)):
             self._observe_fused(jit, idx, t)
-            if self.record:
-                self.rec_obs[idx, t] = self.obs[idx]
-            return self.obs
-        ns, no = c.no_of_sensors, c.no_of_object_sensors
+        else:
+            self._observe_numpy(idx, t)
+        if self.record:
+            self.rec_obs[idx, t] = self.obs[idx]
+        return self.obs
+
+    def _observe_numpy(self, idx: np.ndarray, t: int) -> None:
+        """:meth:`observe` of rows ``idx`` at time ``t`` (the numpy reference)."""
+        sc = self.sc
+        assert isinstance(sc, Scenarios)  # observe() checked it
+        c, lay = self.config, self.layout
         x, y, h = self.x[idx], self.y[idx], self.heading[idx]
         nr = self._ray_offsets.size
         ang = (h[:, None] + self._ray_offsets[None, :]).reshape(-1)
@@ -229,28 +246,28 @@ class BatchSim:
             ang,
             float(c.range_of_sensor),
         )
-        cell = dist.reshape(idx.size, ns, c.rays_per_cell).min(axis=2)
+        cell = dist.reshape(idx.size, c.no_of_sensors, c.rays_per_cell).min(axis=2)
         nrm = sc.normals[idx, t]
         uni = sc.uniforms[idx, t]
         noisy, seen = apply_sonar_noise(
-            cell, nrm[:, :ns], uni[:, :ns], uni[:, ns : 2 * ns], uni[:, 2 * ns : 3 * ns], c
+            cell,
+            nrm[:, lay.sonar_normals],
+            uni[:, lay.sonar_miss],
+            uni[:, lay.sonar_ghost],
+            uni[:, lay.ghost_distance],
+            c,
         )
-        sonar = quantise(noisy, seen, c, c.range_of_sensor)
+        o = self.obs
+        o[idx, lay.sonar] = quantise(noisy, seen, c, c.range_of_sensor)
         which, odist = object_view(x, y, h, sc.object_path[idx, t, 0], sc.object_path[idx, t, 1], c)
+        no = c.no_of_object_sensors
         oseen = which[:, None] == np.arange(no)[None, :]
         od = np.broadcast_to(odist[:, None], (idx.size, no))
-        onoisy, oseen = apply_object_noise(od, oseen, nrm[:, ns:], uni[:, 3 * ns :], c)
-        objs = quantise(onoisy, oseen, c, c.object_sensor_range)
-        o = self.obs
-        o[idx, 0] = self.speed[idx]
-        o[idx, 1 : 1 + ns] = sonar
-        o[idx, 1 + ns : 1 + ns + no] = objs
-        o[idx, 1 + ns + no] = self.last_turn[idx]
-        o[idx, 2 + ns + no] = t
-        o[idx, 3 + ns + no] = self.moved[idx]
-        if self.record:
-            self.rec_obs[idx, t] = o[idx]
-        return o
+        onoisy, oseen = apply_object_noise(
+            od, oseen, nrm[:, lay.object_normals], uni[:, lay.object_miss], c
+        )
+        o[idx, lay.objects] = quantise(onoisy, oseen, c, c.object_sensor_range)
+        lay.write_state(o, idx, t, self.robot)
 
     def step(self, actions: np.ndarray) -> None:
         """Advance every active episode by one step with ``(B, 2)`` actions."""
@@ -288,13 +305,12 @@ class BatchSim:
             self.active[live] = False
 
     def _observe_fused(self, jit: ModuleType, idx: np.ndarray, t: int) -> None:
-        """:meth:`observe`'s numpy code for rows ``idx`` by :func:`robotsim._jit.observe_kernel`
-        and :func:`~robotsim._jit.object_obs_kernel`, with numpy's arctan2 between them."""
+        """:meth:`_observe_numpy` by :func:`robotsim._jit.observe_kernel` and
+        :func:`~robotsim._jit.object_obs_kernel`, with numpy's arctan2 between them."""
         c = self.config
         g = self.grid
         sc = self.sc
         assert isinstance(sc, Scenarios)  # observe() checked it
-        step = float(c.step_of_range)
         offset = np.empty((3, idx.size))
         jit.observe_kernel(
             g.flat,
@@ -303,21 +319,14 @@ class BatchSim:
             g.cell,
             idx,
             t,
-            self.x,
-            self.y,
-            self.heading,
-            self.speed,
-            self.last_turn,
-            self.moved,
+            self.robot,
             self._ray_offsets,
             c.rays_per_cell,
             sc.normals,
             sc.uniforms,
             sc.object_path,
-            self._sonar_par,
-            step,
-            c.no_obstacle,
-            c.no_of_object_sensors,
+            self.sonar_params,
+            self.columns,
             self.obs,
             offset,
         )
@@ -330,17 +339,14 @@ class BatchSim:
             offset,
             sc.normals,
             sc.uniforms,
-            self._object_par,
-            c.no_of_sensors,
-            step,
-            c.no_obstacle,
+            self.object_params,
+            self.columns,
             self.obs,
         )
 
     def _step_fused(self, jit: ModuleType, idx: np.ndarray, t: int, acts: np.ndarray) -> None:
         """:meth:`_step_numpy` by :func:`robotsim._jit.step_kernel` and
         :func:`~robotsim._jit.loss_kernel`, with numpy's arctan2 between them."""
-        c = self.config
         g = self.grid
         clipped = np.empty((idx.size, 2), dtype=np.int64)
         offset = np.empty((3, idx.size))
@@ -352,24 +358,11 @@ class BatchSim:
             idx,
             t,
             np.ascontiguousarray(acts, dtype=np.float64),
-            self._limits,
-            c.max_speed,
-            self.x,
-            self.y,
-            self.heading,
-            self.speed,
-            self.last_turn,
-            self.moved,
-            self.distance,
-            self.max_disp,
-            self.bumps,
+            self.limits,
+            self.robot,
             self.sc.robot_start,
             self.fail_on_collision,
-            self.active,
-            self.failure,
-            self.survived,
-            self.end_step,
-            self.collision_point,
+            self.ends,
             self.sc.object_path,
             int(Failure.COLLISION),
             clipped,
@@ -386,12 +379,9 @@ class BatchSim:
                 self.heading,
                 atan,
                 offset,
-                self._object_par,
+                self.object_params,
                 self.fail_on_loss,
-                self.active,
-                self.failure,
-                self.survived,
-                self.end_step,
+                self.ends,
                 int(Failure.LOST),
             )
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from robotsim.observation import observation_layout
+
 __all__ = ["ACTION_NAMES", "OBS_NAMES", "SimConfig", "SimConfigError", "obs_names"]
 
 #: Action column order (docs/design.md §2), identical to ``zeigler.robot_schema``.
@@ -138,8 +140,8 @@ class SimConfig:
 
     @property
     def n_obs(self) -> int:
-        """Number of observation columns."""
-        return 1 + self.no_of_sensors + self.no_of_object_sensors + 3
+        """Number of observation columns (:func:`robotsim.observation.observation_layout`)."""
+        return observation_layout(self).n_obs
 
     def noiseless(self) -> SimConfig:
         """This configuration with all sensor noise off (for exact tests)."""
@@ -163,16 +165,8 @@ def _fan(n: int, width: float) -> tuple[float, ...]:
 
 
 def obs_names(config: SimConfig | None = None) -> tuple[str, ...]:
-    """Observation column names, the sensor order of ``zeigler/robot_schema.py``."""
-    c = config or SimConfig()
-    return (
-        "speed",
-        *(f"asonar_{i}" for i in range(1, c.no_of_sensors + 1)),
-        *(f"o_s_{i}" for i in range(1, c.no_of_object_sensors + 1)),
-        "last_turn",
-        "time",
-        "steps",
-    )
+    """Observation column names (:func:`robotsim.observation.observation_layout`)."""
+    return observation_layout(config or SimConfig()).names
 
 
 #: Observation column names for the default configuration.

@@ -14,6 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from robotsim.config import ACTION_NAMES, SimConfig, obs_names
+from robotsim.observation import observation_layout
 from robotsim.streams import EpisodeStreams
 
 __all__ = [
@@ -178,7 +179,8 @@ class CircleController:
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Hold ``speed`` and turn counter-clockwise every step."""
         out = np.empty((obs.shape[0], 2), dtype=np.int64)
-        out[:, 0] = np.sign(self.speed - obs[:, 0]) * self.config.change_in_speed
+        speed = obs[:, observation_layout(self.config).speed]
+        out[:, 0] = np.sign(self.speed - speed) * self.config.change_in_speed
         out[:, 1] = self.config.max_angle_change
         return out
 
@@ -238,11 +240,11 @@ class ReactiveController:
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Vectorised reactive rule: avoidance first, then tracking, then cruising."""
         c = self.config
-        ns, no = c.no_of_sensors, c.no_of_object_sensors
-        speed = obs[:, 0]
+        lay = observation_layout(c)
+        speed = obs[:, lay.speed]
         far = c.no_obstacle + 100
-        sonar = np.where(obs[:, 1 : 1 + ns] >= c.no_obstacle, far, obs[:, 1 : 1 + ns])
-        objs = obs[:, 1 + ns : 1 + ns + no]
+        sonar = np.where(obs[:, lay.sonar] >= c.no_obstacle, far, obs[:, lay.sonar])
+        objs = obs[:, lay.objects]
         offs = np.array(c.sonar_offsets)
         left = offs > 0
         right = offs < 0
@@ -255,7 +257,7 @@ class ReactiveController:
         toward_room = np.where(left_room >= right_room, 1, -1)
         # Hysteresis through the last_turn sensor: with the nearest return dead ahead,
         # keep turning the way the robot already turns.
-        last = np.sign(obs[:, 1 + ns + no])
+        last = np.sign(obs[:, lay.last_turn])
         ahead_turn = np.where(last != 0, last, toward_room)
         away = np.where(offs[nearest] > 0, -1, np.where(offs[nearest] < 0, 1, ahead_turn))
 

@@ -1,6 +1,7 @@
 """A Gymnasium environment over the batched simulator with B = 1 (needs the ``gym`` extra).
 
-Observations are the int64 sensor vector in ``obs_names(config)`` order. Actions are
+Observations are the int64 sensor vector in ``obs_names(config)`` order, bounded by
+:class:`robotsim.observation.ObservationLayout`'s ``low`` and ``high``. Actions are
 ``MultiDiscrete([3, 3], start=[-1, -1])``: ``(k_speed, k_angle)`` in {-1, 0, 1}² meaning
 ``k_speed * CHANGE_IN_SPEED`` and ``k_angle * MAX_ANGLE_CHANGE`` (use
 :meth:`RobotSimEnv.encode_action` for raw schema values). The reward is 0 until the
@@ -17,6 +18,7 @@ from gymnasium import spaces
 
 from robotsim.batch import BatchSim
 from robotsim.config import SimConfig
+from robotsim.observation import observation_layout
 from robotsim.tasks import Failure, Task, get_task
 from robotsim.world import generate_scenarios
 
@@ -37,14 +39,9 @@ class RobotSimEnv(gym.Env[np.ndarray, np.ndarray]):
         self.task = get_task(task)
         self.config = config or SimConfig()
         c = self.config
-        ns, no = c.no_of_sensors, c.no_of_object_sensors
-        low = np.array([0] + [0] * (ns + no) + [-c.max_angle_change, 0, 0], dtype=np.int64)
-        high = np.array(
-            [c.max_speed]
-            + [c.no_obstacle] * (ns + no)
-            + [c.max_angle_change, c.max_step, c.max_step],
-            dtype=np.int64,
-        )
+        layout = observation_layout(c)
+        low = np.array(layout.low, dtype=np.int64)
+        high = np.array(layout.high, dtype=np.int64)
         self.observation_space = spaces.Box(low, high, dtype=np.int64)
         self._limits = np.array([c.change_in_speed, c.max_angle_change], dtype=np.int64)
         self.action_space = spaces.MultiDiscrete([3, 3], start=[-1, -1])

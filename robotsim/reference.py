@@ -18,9 +18,10 @@ import numpy as np
 
 from robotsim.config import ACTION_NAMES, SimConfig, obs_names
 from robotsim.controllers import BatchController, Controller, SingleFromBatch
+from robotsim.observation import observation_layout
 from robotsim.streams import EpisodeStreams
 from robotsim.tasks import Failure, Task, get_task, progress
-from robotsim.world import SeedLike, generate_scenarios
+from robotsim.world import Scenarios, SeedLike, generate_scenarios
 
 __all__ = ["EpisodeResult", "run_episode"]
 
@@ -132,6 +133,121 @@ def _object_sensor(
     return -1, dist
 
 
+@dataclass(slots=True)
+class _Robot:
+    """The robot's state in the reference simulator."""
+
+    x: float
+    y: float
+    heading: float
+    speed: int
+    last_turn: int = 0
+    moved: int = 0
+    distance: float = 0.0
+    max_disp: float = 0.0
+    bumps: int = 0
+
+
+def _sonar(
+    world: _Map, bot: _Robot, normals: np.ndarray, uni: np.ndarray, config: SimConfig
+) -> list[int]:
+    """The sonar cells' readings: the least of each cell's rays, then a miss, noise or a
+    ghost (``normals`` and ``uni`` of the sonar: miss, ghost, ghost distance in turn)."""
+    lay = observation_layout(config)
+    miss, ghost, ghost_d = uni[lay.sonar_miss], uni[lay.sonar_ghost], uni[lay.ghost_distance]
+    reach = float(config.range_of_sensor)
+    near = world.near(bot.x, bot.y, reach)
+    offsets, r = config.ray_offsets, config.rays_per_cell
+    out = []
+    for k in range(config.no_of_sensors):
+        d = min(
+            world.cast(bot.x, bot.y, bot.heading + offsets[k * r + j], reach, near)
+            for j in range(r)
+        )
+        seen = d != _INF
+        if seen and miss[k] >= config.sonar_miss_prob:
+            noisy = d + config.sonar_noise_sd * normals[k]
+            out.append(_quantise(noisy, True, config.range_of_sensor, config))
+        elif not seen and ghost[k] < config.sonar_ghost_prob:
+            out.append(_quantise(ghost_d[k] * reach, True, config.range_of_sensor, config))
+        else:
+            out.append(config.no_obstacle)
+    return out
+
+
+def _objects(
+    bot: _Robot, obj: np.ndarray, normals: np.ndarray, miss: np.ndarray, config: SimConfig
+) -> list[int]:
+    """The object sensors' readings of the object at ``obj``: the one that sees it, unless
+    it misses, reads the noisy distance."""
+    which, dist = _object_sensor(bot.x, bot.y, bot.heading, float(obj[0]), float(obj[1]), config)
+    out = []
+    for k in range(config.no_of_object_sensors):
+        if k == which and miss[k] >= config.object_miss_prob:
+            noisy = dist + config.object_noise_sd * normals[k]
+            out.append(_quantise(noisy, True, config.object_sensor_range, config))
+        else:
+            out.append(config.no_obstacle)
+    return out
+
+
+def _observe(world: _Map, sc: Scenarios, t: int, bot: _Robot, config: SimConfig) -> tuple[int, ...]:
+    """The observation at step ``t``, in the layout's columns."""
+    lay = observation_layout(config)
+    nrm, uni = sc.normals[0, t], sc.uniforms[0, t]
+    reading = [0] * lay.n_obs
+    reading[lay.sonar] = _sonar(world, bot, nrm[lay.sonar_normals], uni, config)
+    obj = sc.object_path[0, t]
+    reading[lay.objects] = _objects(bot, obj, nrm[lay.object_normals], uni[lay.object_miss], config)
+    reading[lay.speed] = bot.speed
+    reading[lay.last_turn] = bot.last_turn
+    reading[lay.time] = t
+    reading[lay.steps] = bot.moved
+    return tuple(int(v) for v in reading)
+
+
+def _act(bot: _Robot, act: Mapping[str, int], config: SimConfig) -> tuple[int, int]:
+    """Apply the action (snapped to the grid) to speed and heading; the action applied."""
+    ds = _snap(int(act.get(ACTION_NAMES[0], 0)), config.change_in_speed)
+    da = _snap(int(act.get(ACTION_NAMES[1], 0)), config.max_angle_change)
+    bot.speed = min(max(bot.speed + ds, 0), config.max_speed)
+    bot.heading = (bot.heading + da) % 360.0
+    bot.last_turn = da
+    return ds, da
+
+
+def _move(world: _Map, bot: _Robot, task: Task, start: tuple[float, float]) -> Failure:
+    """Move along the swept segment: a collision fails the task or stops the robot."""
+    speed = bot.speed
+    if speed <= 0:
+        return Failure.NONE
+    reach = float(speed)
+    hit = world.cast(bot.x, bot.y, bot.heading, reach, world.near(bot.x, bot.y, reach))
+    if hit <= speed:
+        if task.fail_on_collision:
+            return Failure.COLLISION
+        bot.bumps += 1
+        bot.speed = 0
+        return Failure.NONE
+    rad = bot.heading * _DEG
+    bot.x = bot.x + speed * math.cos(rad)
+    bot.y = bot.y + speed * math.sin(rad)
+    bot.moved += 1
+    bot.distance += speed
+    dx, dy = bot.x - start[0], bot.y - start[1]
+    bot.max_disp = max(bot.max_disp, math.sqrt(dx * dx + dy * dy))
+    return Failure.NONE
+
+
+def _single(controller: Controller | BatchController, seed: SeedLike, cfg: SimConfig) -> Controller:
+    """A single-episode controller: a :class:`BatchController` wrapped with B = 1 and
+    reset with the episode's own stream."""
+    if not isinstance(controller, BatchController):
+        return controller
+    controller.reset(EpisodeStreams.from_seeds([seed]))
+    return SingleFromBatch(controller, cfg)
+
+
 def run_episode(
     task: str | Task,
     controller: Controller | BatchController,
@@ -146,114 +262,42 @@ def run_episode(
     cfg = config or SimConfig()
     tk = get_task(task)
     sc = generate_scenarios([seed], cfg)
-    if isinstance(controller, BatchController):
-        single: Controller = SingleFromBatch(controller, cfg)
-        controller.reset(EpisodeStreams.from_seeds([seed]))
-    else:
-        single = controller
+    single = _single(controller, seed, cfg)
     world = _Map(sc.occupancy[0], cfg)
     names = obs_names(cfg)
-    ns, no = cfg.no_of_sensors, cfg.no_of_object_sensors
-    offsets = cfg.ray_offsets
-    x0, y0 = float(sc.robot_start[0, 0]), float(sc.robot_start[0, 1])
-    x, y = x0, y0
-    heading = float(sc.robot_heading[0]) % 360.0
-    speed = cfg.initial_speed
-    last_turn = 0
-    moved = 0
-    distance = 0.0
-    max_disp = 0.0
-    bumps = 0
-    failure = Failure.NONE
-    survived = cfg.max_step
-    robot = [(x, y)]
-    headings = [heading]
+    start = (float(sc.robot_start[0, 0]), float(sc.robot_start[0, 1]))
+    bot = _Robot(*start, float(sc.robot_heading[0]) % 360.0, cfg.initial_speed)
+    failure, survived = Failure.NONE, cfg.max_step
+    robot, headings = [start], [bot.heading]
     observations: list[tuple[int, ...]] = []
     actions: list[tuple[int, int]] = []
-
     for t in range(cfg.max_step):
-        # Observe.
-        normals = sc.normals[0, t]
-        uni = sc.uniforms[0, t]
-        near = world.near(x, y, float(cfg.range_of_sensor))
-        reading: list[int] = [speed]
-        r = cfg.rays_per_cell
-        for k in range(ns):
-            d = min(
-                world.cast(x, y, heading + offsets[k * r + j], float(cfg.range_of_sensor), near)
-                for j in range(r)
-            )
-            seen = d != _INF
-            if seen and uni[k] >= cfg.sonar_miss_prob:
-                reading.append(
-                    _quantise(d + cfg.sonar_noise_sd * normals[k], True, cfg.range_of_sensor, cfg)
-                )
-            elif not seen and uni[ns + k] < cfg.sonar_ghost_prob:
-                ghost = uni[2 * ns + k] * cfg.range_of_sensor
-                reading.append(_quantise(ghost, True, cfg.range_of_sensor, cfg))
-            else:
-                reading.append(cfg.no_obstacle)
-        ox, oy = float(sc.object_path[0, t, 0]), float(sc.object_path[0, t, 1])
-        which, odist = _object_sensor(x, y, heading, ox, oy, cfg)
-        for k in range(no):
-            if k == which and uni[3 * ns + k] >= cfg.object_miss_prob:
-                noisy = odist + cfg.object_noise_sd * normals[ns + k]
-                reading.append(_quantise(noisy, True, cfg.object_sensor_range, cfg))
-            else:
-                reading.append(cfg.no_obstacle)
-        reading += [last_turn, t, moved]
-        obs = tuple(int(v) for v in reading)
+        obs = _observe(world, sc, t, bot, cfg)
         observations.append(obs)
-
-        # Act.
-        act: Mapping[str, int] = single(dict(zip(names, obs, strict=True)))
-        ds = _snap(int(act.get(ACTION_NAMES[0], 0)), cfg.change_in_speed)
-        da = _snap(int(act.get(ACTION_NAMES[1], 0)), cfg.max_angle_change)
-        actions.append((ds, da))
-        speed = min(max(speed + ds, 0), cfg.max_speed)
-        heading = (heading + da) % 360.0
-        last_turn = da
-
-        # Move along the swept segment.
-        if speed > 0:
-            hit = world.cast(x, y, heading, float(speed), world.near(x, y, float(speed)))
-            if hit <= speed:
-                if tk.fail_on_collision:
-                    failure, survived = Failure.COLLISION, t
-                    break
-                bumps += 1
-                speed = 0
-            else:
-                rad = heading * _DEG
-                x = x + speed * math.cos(rad)
-                y = y + speed * math.sin(rad)
-                moved += 1
-                distance += speed
-                max_disp = max(max_disp, math.sqrt((x - x0) * (x - x0) + (y - y0) * (y - y0)))
-
-        # The object moves; is it still in view?
-        if tk.fail_on_loss:
+        actions.append(_act(bot, single(dict(zip(names, obs, strict=True))), cfg))
+        failure = _move(world, bot, tk, start)
+        if failure == Failure.NONE and tk.fail_on_loss:
             ox, oy = float(sc.object_path[0, t + 1, 0]), float(sc.object_path[0, t + 1, 1])
-            if _object_sensor(x, y, heading, ox, oy, cfg)[0] < 0:
-                failure, survived = Failure.LOST, t
-                break
-        robot.append((x, y))
-        headings.append(heading)
-
-    if failure == Failure.NONE and tk.needs_distance and max_disp < cfg.min_distance:
+            if _object_sensor(bot.x, bot.y, bot.heading, ox, oy, cfg)[0] < 0:
+                failure = Failure.LOST
+        if failure != Failure.NONE:
+            survived = t
+            break
+        robot.append((bot.x, bot.y))
+        headings.append(bot.heading)
+    if failure == Failure.NONE and tk.needs_distance and bot.max_disp < cfg.min_distance:
         failure = Failure.TOO_CLOSE
     success = failure == Failure.NONE
     n = min(survived, cfg.max_step - 1)
-    share = float(progress(max_disp, tk, cfg))
-    pay = 1.0 if success else 0.5 * n / (cfg.max_step - 1) * share
+    share = float(progress(bot.max_disp, tk, cfg))
     return EpisodeResult(
-        payoff=pay,
+        payoff=1.0 if success else 0.5 * n / (cfg.max_step - 1) * share,
         success=success,
         steps_survived=survived,
         failure=failure,
-        distance=distance,
-        max_displacement=max_disp,
-        bumps=bumps,
+        distance=bot.distance,
+        max_displacement=bot.max_disp,
+        bumps=bot.bumps,
         robot=robot,
         heading=headings,
         observations=observations,

@@ -15,6 +15,7 @@ import numpy as np
 
 from robotsim.batch import EpisodeResults, Trajectories
 from robotsim.config import SimConfig
+from robotsim.observation import observation_layout
 from robotsim.tasks import Failure
 
 __all__ = ["RenderError", "draw_episode", "render_episode", "render_gif"]
@@ -69,11 +70,13 @@ def _draw_fan(ax: Any, traj: Trajectories, i: int, t: int, config: SimConfig) ->
     x, y = traj.robot[i, t]
     h = traj.heading[i, t]
     obs = traj.obs[i, t]
-    if not (np.isfinite(x) and obs[0] >= 0):
+    layout = observation_layout(config)
+    if not (np.isfinite(x) and obs[layout.speed] >= 0):
         return
     half = 0.5 * config.viewing_angle
+    sonar, objects = obs[layout.sonar], obs[layout.objects]
     for k, off in enumerate(config.sonar_offsets):
-        r = int(obs[1 + k])
+        r = int(sonar[k])
         seen = r < config.no_obstacle
         ax.add_patch(
             Wedge(
@@ -89,7 +92,7 @@ def _draw_fan(ax: Any, traj: Trajectories, i: int, t: int, config: SimConfig) ->
         )
     ow = 0.5 * config.object_sensor_width
     for k, off in enumerate(config.object_offsets):
-        r = int(obs[1 + config.no_of_sensors + k])
+        r = int(objects[k])
         if r < config.no_obstacle:
             ax.add_patch(
                 Wedge((x, y), r, h + off - ow, h + off + ow, facecolor="tab:green", alpha=0.3)

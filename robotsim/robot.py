@@ -1,12 +1,53 @@
-"""Robot kinematics: actions clipped onto the grid, one step of speed/heading (design.md §2)."""
+"""Robot kinematics: actions clipped onto the grid, one step of speed/heading (design.md §2);
+the B robots' state arrays and the action limits as the kernels take them."""
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 from robotsim.config import SimConfig
 
-__all__ = ["apply_action", "clip_actions"]
+__all__ = ["ActionLimits", "RobotArrays", "action_limits", "apply_action", "clip_actions"]
+
+
+class RobotArrays(NamedTuple):
+    """The B robots' state, one ``(B,)`` array each (one argument of the kernels,
+    ``robotsim._jit``; :class:`robotsim.observation.RobotState`).
+
+    Attributes:
+        x, y, heading: position and heading (degrees), float64.
+        speed, last_turn, moved: speed, the last ``change_in_angle`` applied, and the
+            steps that moved the robot, int64.
+        distance, max_disp: path length and farthest distance from the start, float64.
+        bumps: collisions that only stopped the robot, int64.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    last_turn: np.ndarray
+    moved: np.ndarray
+    distance: np.ndarray
+    max_disp: np.ndarray
+    bumps: np.ndarray
+
+
+class ActionLimits(NamedTuple):
+    """The kinematic limits as the step kernel takes them (``robotsim._jit.step_row``)."""
+
+    change_in_speed: float
+    max_angle_change: float
+    max_speed: int
+
+
+def action_limits(config: SimConfig) -> ActionLimits:
+    """``config``'s :class:`ActionLimits`."""
+    return ActionLimits(
+        float(config.change_in_speed), float(config.max_angle_change), int(config.max_speed)
+    )
 
 
 def clip_actions(actions: np.ndarray, config: SimConfig) -> np.ndarray:

@@ -19,25 +19,82 @@ from __future__ import annotations
 import math
 import os
 from types import ModuleType
+from typing import NamedTuple
 
 import numpy as np
 
 from robotsim.config import SimConfig
 
 __all__ = [
+    "ObjectParams",
     "PaddedGrid",
+    "SonarParams",
     "apply_object_noise",
     "apply_sonar_noise",
     "cast_rays",
     "fused_kernels",
+    "object_params",
     "object_view",
     "quantise",
+    "sonar_params",
 ]
 
 _DEG = math.pi / 180.0
 _TINY = 1e-300
 # The merge does rays × crossings² work; above this the walk is faster (bench/sim_kernels.py).
 _MERGE_WORK = 64_000
+
+
+class SonarParams(NamedTuple):
+    """The sonar's parameters as the kernels take them (``robotsim._jit.observe_row``)."""
+
+    max_range: float
+    noise_sd: float
+    miss_prob: float
+    ghost_prob: float
+    step: float
+    no_obstacle: int
+
+
+class ObjectParams(NamedTuple):
+    """The object sensors' parameters as the kernels take them: ``n`` sensors ``width``
+    degrees wide, the fan's half width ``half``, and as :class:`SonarParams`."""
+
+    n: int
+    width: float
+    half: float
+    max_range: float
+    noise_sd: float
+    miss_prob: float
+    step: float
+    no_obstacle: int
+
+
+def sonar_params(config: SimConfig) -> SonarParams:
+    """``config``'s :class:`SonarParams`."""
+    return SonarParams(
+        float(config.range_of_sensor),
+        float(config.sonar_noise_sd),
+        float(config.sonar_miss_prob),
+        float(config.sonar_ghost_prob),
+        float(config.step_of_range),
+        int(config.no_obstacle),
+    )
+
+
+def object_params(config: SimConfig) -> ObjectParams:
+    """``config``'s :class:`ObjectParams`."""
+    n, w = config.no_of_object_sensors, config.object_sensor_width
+    return ObjectParams(
+        int(n),
+        float(w),
+        float(0.5 * n * w),
+        float(config.object_sensor_range),
+        float(config.object_noise_sd),
+        float(config.object_miss_prob),
+        float(config.step_of_range),
+        int(config.no_obstacle),
+    )
 
 
 class PaddedGrid:
@@ -149,6 +206,24 @@ def _walk_rays(
     max_len: np.ndarray | float,
 ) -> np.ndarray:
     """:func:`cast_rays` by walking: each loop step takes every ray to its next cell."""
+    hit = np.full(x.shape[0], np.inf)
+    f, k = _walk_start(grid, episode, x, y, angle_deg, max_len, hit)
+    _walk(grid.flat, f, k, hit)
+    return hit
+
+
+def _walk_start(
+    grid: PaddedGrid,
+    episode: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    angle_deg: np.ndarray,
+    max_len: np.ndarray | float,
+    hit: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rays' walk state packed in two arrays, floats ``(x, y, next x and y boundary,
+    dx, dy, length, boundary steps)`` and ints ``(ray, cell, y step, x step - y step)``,
+    for the rays that do not start in an obstacle (their ``hit`` is set to 0)."""
     n = x.shape[0]
     a = angle_deg * _DEG
     dx = np.cos(a)
@@ -159,7 +234,6 @@ def _walk_rays(
     iy = np.floor(y / c).astype(np.int64)
     stride = grid.stride
     cell = episode.astype(np.int64) * grid.plane + (1 + stride) + iy * stride + ix
-    hit = np.full(n, np.inf)
     start_occ = grid.flat.take(cell, mode="clip")
     # The walk works on compacted copies of the rays still going. A ray parallel to an
     # axis gets a tiny positive component instead, so its crossing time there is inf.
@@ -191,9 +265,12 @@ def _walk_rays(
     )
     scx = np.where(px, 1, -1)
     scy = np.where(py, stride, -stride)
-    k = np.stack([orig, cell, scy, scx - scy])
-    n_alive = orig.size
-    flat = grid.flat
+    return f, np.stack([orig, cell, scy, scx - scy])
+
+
+def _walk(flat: np.ndarray, f: np.ndarray, k: np.ndarray, hit: np.ndarray) -> None:
+    """Walk the rays of :func:`_walk_start` to their hits (into ``hit``)."""
+    n_alive = k.shape[1]
     # The loop is numpy-call-bound at the usual batch sizes, so it makes few, cheap
     # calls; ``b += s * mask`` adds s or 0, exactly as a masked add would.
     with np.errstate(over="ignore"):
@@ -224,7 +301,6 @@ def _walk_rays(
                     f = f[:, alive]
                     k = k[:, alive]
                     break
-    return hit
 
 
 def _merge_rays(

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from robotsim.config import SimConfig
+from robotsim.observation import observation_layout
 from robotsim.streams import STATE_WORDS, control_seed, pack_state
 from robotsim.target import object_paths
 
@@ -58,9 +59,9 @@ class Scenarios:
         robot_heading: ``(B,)`` start heading, degrees.
         object_path: ``(B, max_step + 1, 2)`` object position at each step.
         object_heading: ``(B, max_step + 1)`` object heading, degrees.
-        normals: ``(B, max_step + 1, n_sonar + n_object)`` standard normal draws.
-        uniforms: ``(B, max_step + 1, 3 * n_sonar + n_object)`` U(0,1) draws: sonar miss,
-            sonar ghost, ghost distance, object miss.
+        normals: ``(B, max_step + 1, n_normals)`` standard normal draws.
+        uniforms: ``(B, max_step + 1, n_uniforms)`` U(0,1) draws; which sensor reads
+            which draw is :class:`robotsim.observation.ObservationLayout`'s.
     """
 
     occupancy: np.ndarray
@@ -282,9 +283,9 @@ def _cached_worlds(
 def _assemble(ws: Sequence[_World], config: SimConfig) -> Scenarios:
     b = len(ws)
     t1 = config.max_step + 1
-    n_s, n_o = config.no_of_sensors, config.no_of_object_sensors
-    normals = np.empty((b, t1, n_s + n_o))
-    uniforms = np.empty((b, t1, 3 * n_s + n_o))
+    layout = observation_layout(config)
+    normals = np.empty((b, t1, layout.n_normals))
+    uniforms = np.empty((b, t1, layout.n_uniforms))
     bg = np.random.PCG64()
     gen = np.random.Generator(bg)
     for i, w in enumerate(ws):
@@ -336,13 +337,13 @@ def _generate(
     b = len(seqs)
     rows, cols = config.grid_shape
     t1 = config.max_step + 1
-    n_s, n_o = config.no_of_sensors, config.no_of_object_sensors
+    layout = observation_layout(config)
     grid_u = np.empty((b, rows, cols))
     start_u = np.empty((b, 5))
     turn_n = np.empty((b, config.max_step))
     side_u = np.empty((b, config.max_step))
-    normals = np.empty((b, t1, n_s + n_o))
-    uniforms = np.empty((b, t1, 3 * n_s + n_o))
+    normals = np.empty((b, t1, layout.n_normals))
+    uniforms = np.empty((b, t1, layout.n_uniforms))
     noise_states: list[dict[str, Any]] = []
     streams = np.empty((b, 3, STATE_WORDS), dtype=np.uint64)
     for i, ss in enumerate(seqs):

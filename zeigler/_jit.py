@@ -18,50 +18,42 @@ covering rules' arrays are full. :func:`run_loop` says where to resume.
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any, TypeVar, cast
+from typing import Any, NamedTuple, TypeVar, cast
 
 import numpy as np
 from numba import njit
 
 from robotsim import _jit as sim
-from robotsim import _pcg
+from robotsim import _numba_cache, _pcg
+from robotsim.observation import Columns
+from robotsim.robot import ActionLimits, RobotArrays
+from robotsim.sensors import ObjectParams, SonarParams
 from rulelang import _jit as rules
 
-__all__ = ["DONE", "FIX_LOSS", "FIX_OBJECTS", "GROW", "fix_loss", "fix_objects", "run_loop"]
+__all__ = [
+    "DONE",
+    "FIX_LOSS",
+    "FIX_OBJECTS",
+    "GROW",
+    "LoopParams",
+    "LoopScratch",
+    "LoopState",
+    "LoopWorld",
+    "Recorded",
+    "fix_loss",
+    "fix_objects",
+    "run_loop",
+]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-
-def _drop_stale_cache() -> None:
-    """numba's on-disk cache keys this module's functions by this file's stamp alone, not
-    by the files of the kernels they inline (``robotsim._jit``, ``robotsim._pcg``,
-    ``rulelang._jit``): when one of those changed since the cache was written, its
-    entries for this module are removed, so the loop is compiled from the current code.
-    The files' digest is kept next to the cache (``__pycache__/_jit.deps``)."""
-    here = Path(__file__)
-    digest = hashlib.sha256()
-    for mod in (sim, _pcg, rules):
-        digest.update(Path(mod.__file__ or "").read_bytes())
-    cache = here.parent / "__pycache__"
-    mark = cache / f"{here.stem}.deps"
-    try:
-        if mark.read_text() == digest.hexdigest():
-            return
-    except OSError:
-        pass
-    try:
-        for f in cache.glob(f"{here.stem}.*.nb[ic]"):
-            f.unlink(missing_ok=True)
-        cache.mkdir(exist_ok=True)
-        mark.write_text(digest.hexdigest())
-    except OSError:  # a read-only install: numba keeps its cache elsewhere, if at all
-        pass
-
-
-_drop_stale_cache()
+# The loop inlines the kernels of robotsim._jit, robotsim._pcg and rulelang._jit and takes
+# robotsim's named tuples: its cache must follow those files too.
+_numba_cache.drop_stale(
+    __file__,
+    [sim.__file__ or "", _pcg.__file__ or "", rules.__file__ or "", *sim.KERNEL_TYPES],
+)
 
 
 def _njit_no_nrt(fn: F) -> F:
@@ -76,6 +68,11 @@ def _njit_no_nrt(fn: F) -> F:
         return cast(F, njit(cache=True)(fn))
 
 
+def _inline(fn: F) -> F:
+    """``njit(cache=True, inline="always")``: a helper of :func:`run_loop`, inlined into it."""
+    return cast(F, njit(cache=True, inline="always")(fn))
+
+
 #: :func:`run_loop`'s answers: all episodes ended; the episode reached needs numpy's
 #: arctan2 for its object sensors (then resume at the decision) or for its loss test
 #: (then resume at the step's end); the covering rules' arrays need room (resume at the
@@ -83,9 +80,77 @@ def _njit_no_nrt(fn: F) -> F:
 DONE, FIX_OBJECTS, FIX_LOSS, GROW = 0, 1, 2, 3
 #: where :func:`run_loop` starts a step: sensing, deciding and moving, the step's end
 AT_SENSE, AT_DECIDE, AT_END = 0, 1, 2
+#: ``robotsim.tasks.Failure`` codes (``zeigler.episodes`` checks them)
+COLLISION, LOST, TOO_CLOSE = 1, 2, 3
 
 
-@njit(cache=True, inline="always")
+class LoopParams(NamedTuple):
+    """The simulator's parameters: the sonar rays, the sensors
+    (``robotsim.sensors.SonarParams``, ``ObjectParams``), the observation layout's
+    positions (``robotsim.observation.Columns``), the action limits
+    (``robotsim.robot.ActionLimits``), MAX_STEP, the D9 distance, and how far libm's
+    arctan2 may be from numpy's (``robotsim._jit.ATAN2_MARGIN``)."""
+
+    ray_offsets: np.ndarray
+    rays_per_cell: int
+    sonar: SonarParams
+    objects: ObjectParams
+    cols: Columns
+    limits: ActionLimits
+    max_step: int
+    min_distance: float
+    margin: float
+
+
+class LoopWorld(NamedTuple):
+    """The episodes' worlds: starts, object paths, and the states of their noise streams
+    (where the normals start, where the uniforms start) and controller streams."""
+
+    robot_start: np.ndarray
+    object_path: np.ndarray
+    normals: np.ndarray
+    uniforms: np.ndarray
+    control: np.ndarray
+
+
+class LoopState(NamedTuple):
+    """The episodes' simulator state (``robotsim.batch.BatchSim``'s arrays): the robots
+    (``robotsim.robot.RobotArrays``), their ends (``BatchSim.ends``), the observations
+    and the task flags."""
+
+    robot: RobotArrays
+    ends: tuple
+    obs: np.ndarray
+    fail_on_collision: np.ndarray
+    fail_on_loss: np.ndarray
+    needs_distance: np.ndarray
+
+
+class LoopScratch(NamedTuple):
+    """Per-episode scratch rows: a step's normals and uniforms, the object's offsets, the
+    clipped actions, the decided actions, the matcher's scratch, the covering rule's
+    action picks, the last step's rays (``robotsim._jit.observe_row``)."""
+
+    nrm: np.ndarray
+    uni: np.ndarray
+    offset: np.ndarray
+    clipped: np.ndarray
+    out: np.ndarray
+    g: np.ndarray
+    picks: np.ndarray
+    rays: tuple
+
+
+class Recorded(NamedTuple):
+    """The recorded states: each recorded episode's first row (-1: not recorded), the
+    rows, and each episode's steps so far."""
+
+    base: np.ndarray
+    rows: np.ndarray
+    steps: np.ndarray
+
+
+@_inline
 def _draw_noise(
     i: int,
     nstream: np.ndarray,
@@ -101,23 +166,173 @@ def _draw_noise(
         uni[i, 0, k] = _pcg.next_double(ustream, i)
 
 
+@_inline
+def _which(i: int, par: LoopParams, heading: np.ndarray, offset: np.ndarray) -> int:
+    """The object sensor that sees episode ``i``'s object (``offset[:, i]``), -1 for none,
+    -2 when numpy's arctan2 must decide (``robotsim._jit.object_which_sure``)."""
+    o = par.objects
+    return sim.object_which_sure(
+        offset[0, i],
+        offset[1, i],
+        heading[i],
+        offset[2, i],
+        o.n,
+        o.width,
+        o.half,
+        o.max_range,
+        par.margin,
+    )
+
+
+@_inline
+def _end(ends: tuple, i: int, code: int, t: int) -> None:
+    """Episode ``i`` ends at step ``t`` with failure ``code``."""
+    active, failure, survived, end_step, _ = ends
+    active[i] = False
+    failure[i] = code
+    survived[i] = t
+    end_step[i] = t
+
+
+@_inline
+def _sense(
+    i: int,
+    t: int,
+    grid: tuple,
+    par: LoopParams,
+    world: LoopWorld,
+    st: LoopState,
+    scratch: LoopScratch,
+) -> bool:
+    """Episode ``i``'s observation at step ``t``, its noise drawn as it goes; False when
+    its object sensors need numpy's arctan2 (the sonar and state columns are written)."""
+    flat, plane, stride, cell = grid
+    nrm, uni, offset = scratch.nrm, scratch.uni, scratch.offset
+    _draw_noise(i, world.normals, world.uniforms, nrm, uni)
+    sim.observe_row(
+        flat,
+        plane,
+        stride,
+        cell,
+        i,
+        i,
+        t,
+        st.robot,
+        par.ray_offsets,
+        par.rays_per_cell,
+        nrm,
+        uni,
+        i,
+        0,
+        world.object_path,
+        par.sonar,
+        par.cols,
+        st.obs,
+        offset,
+        scratch.rays,
+        True,
+    )
+    which = _which(i, par, st.robot.heading, offset)
+    if which == -2:
+        return False
+    sim.object_obs_row(i, which, offset[2, i], nrm, uni, i, 0, par.objects, par.cols, st.obs)
+    return True
+
+
+@_inline
+def _decide(
+    i: int,
+    st: LoopState,
+    scratch: LoopScratch,
+    control: np.ndarray,
+    rule_args: tuple,
+    record: Recorded,
+) -> None:
+    """Episode ``i``'s decision (a new covering rule when none matches, its action drawn
+    from the episode's controller stream ``control``) and its recorded state;
+    ``rule_args`` is ``(tables, acts, groups, eps, covers, domains)`` (``rulelang.stacked``)."""
+    tables, acts, groups, eps, covers, domains = rule_args
+    obs, out, picks = st.obs, scratch.out, scratch.picks
+    if rules.decide(obs, i, out, i, tables, acts, groups, eps, covers, scratch.g) != 0:
+        adom_off = domains[2]
+        for a in range(picks.shape[0]):
+            picks[a] = _pcg.integers(control, i, adom_off[a + 1] - adom_off[a])
+        rules.add_cover(obs, i, out, i, picks, domains, groups, eps, covers)
+    if record.base[i] >= 0:
+        row = record.base[i] + record.steps[i]
+        for k in range(obs.shape[1]):
+            record.rows[row, k] = obs[i, k]
+    record.steps[i] += 1
+
+
+@_inline
+def _move(
+    i: int,
+    t: int,
+    grid: tuple,
+    par: LoopParams,
+    world: LoopWorld,
+    st: LoopState,
+    scratch: LoopScratch,
+) -> bool:
+    """Episode ``i``'s move with its decided action, then the loss test; False when the
+    loss test needs numpy's arctan2."""
+    flat, plane, stride, cell = grid
+    out, offset = scratch.out, scratch.offset
+    sim.step_row(
+        flat,
+        plane,
+        stride,
+        cell,
+        i,
+        i,
+        t,
+        np.float64(out[i, 0]),
+        np.float64(out[i, 1]),
+        par.limits,
+        st.robot,
+        world.robot_start,
+        st.fail_on_collision,
+        st.ends,
+        world.object_path,
+        COLLISION,
+        scratch.clipped,
+        offset,
+    )
+    if st.ends[0][i] and st.fail_on_loss[i]:
+        which = _which(i, par, st.robot.heading, offset)
+        if which == -2:
+            return False
+        if which < 0:
+            _end(st.ends, i, LOST, t)
+    return True
+
+
+@_inline
+def _at_max_step(i: int, t: int, par: LoopParams, st: LoopState) -> None:
+    """An episode still active after its last step ends: a success, or too close to its
+    start when the task needs distance (docs/design.md D9)."""
+    active, failure, survived, end_step, _ = st.ends
+    if active[i] and t == par.max_step:
+        if st.robot.max_disp[i] < par.min_distance and st.needs_distance[i]:
+            failure[i] = TOO_CLOSE
+            end_step[i] = par.max_step
+        survived[i] = par.max_step
+        active[i] = False
+
+
 @_njit_no_nrt
 def run_loop(
     b0: int,
     t0: int,
     at0: int,
     grid: tuple,
-    par: tuple,
-    world: tuple,
-    state: tuple,
-    scratch: tuple,
-    tables: tuple,
-    acts: tuple,
-    groups: tuple,
-    eps: tuple,
-    covers: tuple,
-    domains: tuple,
-    record: tuple,
+    par: LoopParams,
+    world: LoopWorld,
+    st: LoopState,
+    scratch: LoopScratch,
+    rule_args: tuple,
+    record: Recorded,
 ) -> tuple[int, int, int]:
     """Run the episodes from episode ``b0`` at step ``t0``, phase ``at0`` (a resumption;
     ``0, 0, AT_SENSE`` to start) until all ended or Python is needed; returns
@@ -126,188 +341,33 @@ def run_loop(
 
     Each episode runs from its first step to its last before the next one starts: its
     state, map and rules stay in the cache (stepping all episodes together would touch
-    every episode's few bytes in thirty arrays a step). The tuples are built by
-    ``zeigler.episodes``: the padded grid; the simulator's parameters; the worlds
-    (starts, object paths, the episodes' streams); the episodes' simulator state
-    (positions ... observations, task flags); scratch rows; the stacked rules and the
-    inference state (``rulelang.stacked``); the recorded states.
+    every episode's few bytes in thirty arrays a step). ``grid`` is the padded grid
+    ``(flat, plane, stride, cell)``; ``rule_args`` the stacked rules and the inference
+    state ``(tables, acts, groups, eps, covers, domains)`` (``rulelang.stacked``); the
+    others are built by ``zeigler.episodes``.
     """
-    flat, plane, stride, cell = grid
-    (
-        ray_offsets,
-        rays_per_cell,
-        sonar_par,
-        object_par,
-        step_of_range,
-        no_obstacle,
-        limits,
-        max_speed,
-        max_step,
-        min_distance,
-        margin,
-    ) = par
-    robot_start, object_path, nstream, ustream, cstream = world
-    (
-        x,
-        y,
-        heading,
-        speed,
-        last_turn,
-        moved,
-        distance,
-        max_disp,
-        bumps,
-        active,
-        failure,
-        survived,
-        end_step,
-        collision_point,
-        obs,
-        fail_on_collision,
-        fail_on_loss,
-        needs_distance,
-    ) = state
-    kin = (x, y, heading, speed, last_turn, moved, distance, max_disp, bumps)
-    ends = (active, failure, survived, end_step, collision_point)
-    nrm, uni, offset, clipped, out, g, picks, rays = scratch
-    rec_base, rec, steps = record
-    cv_count = covers[5]
-    cap = covers[0].shape[0]
-    adom_off = domains[2]
-    n_s = ray_offsets.shape[0] // rays_per_cell
-    n_o = int(object_par[0])
-    w_o = object_par[1]
-    half_o = object_par[2]
-    rng_o = object_par[3]
-    collision = 1  # robotsim.tasks.Failure
-    lost = 2
-    too_close = 3
-    for i in range(b0, x.shape[0]):
+    active = st.ends[0]
+    cv_count = rule_args[4][5]
+    cap = rule_args[4][0].shape[0]
+    for i in range(b0, active.shape[0]):
         t = t0 if i == b0 else 0
         at = at0 if i == b0 else AT_SENSE
-        while active[i] and t < max_step:
+        while active[i] and t < par.max_step:
             if at == AT_SENSE:
-                _draw_noise(i, nstream, ustream, nrm, uni)
-                sim.observe_row(
-                    flat,
-                    plane,
-                    stride,
-                    cell,
-                    i,
-                    i,
-                    t,
-                    x,
-                    y,
-                    heading,
-                    speed,
-                    last_turn,
-                    moved,
-                    ray_offsets,
-                    rays_per_cell,
-                    nrm,
-                    uni,
-                    i,
-                    0,
-                    object_path,
-                    sonar_par,
-                    step_of_range,
-                    no_obstacle,
-                    n_o,
-                    obs,
-                    offset,
-                    rays,
-                    True,
-                )
-                which = sim.object_which_sure(
-                    offset[0, i],
-                    offset[1, i],
-                    heading[i],
-                    offset[2, i],
-                    n_o,
-                    w_o,
-                    half_o,
-                    rng_o,
-                    margin,
-                )
-                if which == -2:
+                if not _sense(i, t, grid, par, world, st, scratch):
                     return i, t, FIX_OBJECTS
-                sim.object_obs_row(
-                    i,
-                    which,
-                    offset[2, i],
-                    nrm,
-                    uni,
-                    i,
-                    0,
-                    object_par,
-                    n_s,
-                    step_of_range,
-                    no_obstacle,
-                    obs,
-                )
                 at = AT_DECIDE
             if at == AT_DECIDE:
                 if cv_count[0] >= cap:
                     return i, t, GROW
-                if rules.decide(obs, i, out, i, tables, acts, groups, eps, covers, g) != 0:
-                    for a in range(picks.shape[0]):
-                        picks[a] = _pcg.integers(cstream, i, adom_off[a + 1] - adom_off[a])
-                    rules.add_cover(obs, i, out, i, picks, domains, groups, eps, covers)
-                if rec_base[i] >= 0:
-                    row = rec_base[i] + steps[i]
-                    for k in range(obs.shape[1]):
-                        rec[row, k] = obs[i, k]
-                steps[i] += 1
-                sim.step_row(
-                    flat,
-                    plane,
-                    stride,
-                    cell,
-                    i,
-                    i,
-                    t,
-                    np.float64(out[i, 0]),
-                    np.float64(out[i, 1]),
-                    limits,
-                    max_speed,
-                    kin,
-                    robot_start,
-                    fail_on_collision,
-                    ends,
-                    object_path,
-                    collision,
-                    clipped,
-                    offset,
-                )
-                if active[i] and fail_on_loss[i]:
-                    which = sim.object_which_sure(
-                        offset[0, i],
-                        offset[1, i],
-                        heading[i],
-                        offset[2, i],
-                        n_o,
-                        w_o,
-                        half_o,
-                        rng_o,
-                        margin,
-                    )
-                    if which == -2:
-                        return i, t, FIX_LOSS
-                    if which < 0:
-                        active[i] = False
-                        failure[i] = lost
-                        survived[i] = t
-                        end_step[i] = t
+                _decide(i, st, scratch, world.control, rule_args, record)
+                if not _move(i, t, grid, par, world, st, scratch):
+                    return i, t, FIX_LOSS
             # AT_END: the step is over
             t += 1
             at = AT_SENSE
-            if active[i] and t == max_step:
-                if max_disp[i] < min_distance and needs_distance[i]:
-                    failure[i] = too_close
-                    end_step[i] = max_step
-                survived[i] = max_step
-                active[i] = False
-    return x.shape[0], 0, DONE
+            _at_max_step(i, t, par, st)
+    return active.shape[0], 0, DONE
 
 
 @njit(cache=True)
@@ -318,33 +378,18 @@ def fix_objects(
     offset: np.ndarray,
     nrm: np.ndarray,
     uni: np.ndarray,
-    object_par: np.ndarray,
-    n_s: int,
-    step_of_range: float,
-    no_obstacle: int,
+    objs: ObjectParams,
+    cols: Columns,
     obs: np.ndarray,
 ) -> None:
-    """The object sensors of ``rows`` from numpy's ``atan = np.arctan2(dy, dx)``."""
-    n_o = int(object_par[0])
+    """The object sensors of ``rows`` from numpy's ``atan = np.arctan2(dy, dx)``
+    (``objs``: ``robotsim.sensors.ObjectParams``, ``cols``: ``robotsim.observation.Columns``)."""
     for r in range(rows.shape[0]):
         i = rows[r]
         which = sim._object_which(
-            atan[r], heading[i], offset[2, i], n_o, object_par[1], object_par[2], object_par[3]
+            atan[r], heading[i], offset[2, i], objs.n, objs.width, objs.half, objs.max_range
         )
-        sim.object_obs_row(
-            i,
-            which,
-            offset[2, i],
-            nrm,
-            uni,
-            i,
-            0,
-            object_par,
-            n_s,
-            step_of_range,
-            no_obstacle,
-            obs,
-        )
+        sim.object_obs_row(i, which, offset[2, i], nrm, uni, i, 0, objs, cols, obs)
 
 
 @njit(cache=True)
@@ -354,29 +399,14 @@ def fix_loss(
     t: int,
     heading: np.ndarray,
     offset: np.ndarray,
-    object_par: np.ndarray,
-    active: np.ndarray,
-    failure: np.ndarray,
-    survived: np.ndarray,
-    end_step: np.ndarray,
+    objs: ObjectParams,
+    ends: tuple,
 ) -> None:
     """The loss test of ``rows`` (active, failing on loss) from numpy's arctan2."""
-    n_o = int(object_par[0])
     for r in range(rows.shape[0]):
         i = rows[r]
-        if (
-            sim._object_which(
-                atan[r],
-                heading[i],
-                offset[2, i],
-                n_o,
-                object_par[1],
-                object_par[2],
-                object_par[3],
-            )
-            < 0
-        ):
-            active[i] = False
-            failure[i] = 2
-            survived[i] = t
-            end_step[i] = t
+        w = sim._object_which(
+            atan[r], heading[i], offset[2, i], objs.n, objs.width, objs.half, objs.max_range
+        )
+        if w < 0:
+            _end(ends, i, LOST, t)

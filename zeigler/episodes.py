@@ -23,12 +23,14 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
-from typing import Protocol
+from types import ModuleType
+from typing import Any, Protocol
 
 import numpy as np
 
 from robotsim.batch import BatchSim, EpisodeResults
 from robotsim.config import SimConfig
+from robotsim.observation import ObservationLayout, observation_layout
 from robotsim.sensors import fused_kernels
 from robotsim.tasks import Failure
 from robotsim.world import CONTROL, NOISE_NORMALS, NOISE_UNIFORMS, worlds_for
@@ -109,170 +111,148 @@ def run_groups(
     if not groups or not enabled():
         return None
     stacked = StackedRules.build([(g.rules, g.r0, g.engine_config) for g in groups], schema)
-    if stacked is None or len(schema.sensor_names) != sim.n_obs:
+    layout = observation_layout(sim)
+    if stacked is None or len(schema.sensor_names) != layout.n_obs:
         return None
     from robotsim import _jit as sim_jit
     from zeigler import _jit
 
-    if (int(Failure.COLLISION), int(Failure.LOST), int(Failure.TOO_CLOSE)) != (1, 2, 3):
+    if (int(Failure.COLLISION), int(Failure.LOST), int(Failure.TOO_CLOSE)) != (
+        _jit.COLLISION,
+        _jit.LOST,
+        _jit.TOO_CLOSE,
+    ):
         raise AssertionError("zeigler._jit's failure codes are robotsim.tasks.Failure's")
     sizes = np.array([len(g.seeds) for g in groups], dtype=np.int64)
     n_b = int(sizes.sum())
-    seeds = [s for g in groups for s in g.seeds]
-    worlds = worlds_for(seeds, sim)
+    worlds = worlds_for([s for g in groups for s in g.seeds], sim)
     bs = BatchSim([g.task for g in groups for _ in g.seeds], worlds, sim)
     n_s, n_a = len(schema.sensor_names), len(schema.action_names)
-    i64 = np.int64
-
-    # the inference state: per episode its group, pending sequence, firings
-    ep_group = np.repeat(np.arange(len(groups), dtype=i64), sizes)
-    n_of = stacked.n_rules[ep_group]
-    ep_fire_base = np.zeros(n_b, dtype=i64)
-    if n_b:
-        ep_fire_base[1:] = np.cumsum(n_of)[:-1]
-    set_fire = np.zeros(int(n_of.sum()), dtype=i64)
-    total = np.zeros(n_b, dtype=i64)
-    r0_fired = np.zeros(int(stacked.n_r0.sum()), dtype=np.bool_)
-    head = np.full(n_b, -1, dtype=i64)
-    tail = np.full(n_b, -1, dtype=i64)
-    eps = (
-        ep_group,
-        np.full(n_b, -1, dtype=i64),
-        np.zeros(n_b, dtype=i64),
-        total,
-        ep_fire_base,
-        set_fire,
-        r0_fired,
-        head,
-        tail,
-    )
+    eps = _inference_state(stacked, sizes)
     covers = _cover_arrays(max(64, 4 * n_b) if cover_room is None else cover_room, n_s, n_a)
-
-    # recorded states: max_step rows for each recorded episode
-    recorded = np.repeat(np.array([g.record for g in groups], dtype=bool), sizes)
-    rec_base = np.full(n_b, -1, dtype=i64)
-    rec_base[recorded] = np.arange(int(recorded.sum()), dtype=i64) * sim.max_step
-    rec = np.zeros((int(recorded.sum()) * sim.max_step, n_s), dtype=np.int32)
-    steps = np.zeros(n_b, dtype=i64)
-
+    record = _recording(_jit, groups, sizes, sim.max_step, n_s)
     streams = worlds.streams
-    nstream = np.ascontiguousarray(streams[:, NOISE_NORMALS])
-    ustream = np.ascontiguousarray(streams[:, NOISE_UNIFORMS])
-    cstream = np.ascontiguousarray(streams[:, CONTROL])
-    n_n = sim.no_of_sensors + sim.no_of_object_sensors
-    n_u = 3 * sim.no_of_sensors + sim.no_of_object_sensors
-    nrm = np.zeros((n_b, 1, n_n))
-    uni = np.zeros((n_b, 1, n_u))
-    offset = np.zeros((3, n_b))
-    scratch = (
-        nrm,
-        uni,
-        offset,
-        np.zeros((n_b, 2), dtype=i64),
-        np.zeros((n_b, n_a), dtype=i64),
-        np.zeros(max(stacked.max_cols, 1), dtype=i64),
-        np.zeros(n_a, dtype=i64),
-        _ray_cache(n_b, len(sim.ray_offsets)),
+    world = _jit.LoopWorld(
+        worlds.robot_start,
+        worlds.object_path,
+        np.ascontiguousarray(streams[:, NOISE_NORMALS]),
+        np.ascontiguousarray(streams[:, NOISE_UNIFORMS]),
+        np.ascontiguousarray(streams[:, CONTROL]),
     )
-    g = bs.grid
-    grid = (g.flat, g.plane, g.stride, g.cell)
-    step = float(sim.step_of_range)
-    par = (
+    state = _jit.LoopState(
+        bs.robot, bs.ends, bs.obs, bs.fail_on_collision, bs.fail_on_loss, bs.needs_distance
+    )
+    par = _jit.LoopParams(
         bs._ray_offsets,
         sim.rays_per_cell,
-        bs._sonar_par,
-        bs._object_par,
-        step,
-        sim.no_obstacle,
-        bs._limits,
-        sim.max_speed,
+        bs.sonar_params,
+        bs.object_params,
+        bs.columns,
+        bs.limits,
         sim.max_step,
         float(sim.min_distance),
         float(sim_jit.ATAN2_MARGIN if margin is None else margin),
     )
-    world = (worlds.robot_start, worlds.object_path, nstream, ustream, cstream)
-    state = (
-        bs.x,
-        bs.y,
-        bs.heading,
-        bs.speed,
-        bs.last_turn,
-        bs.moved,
-        bs.distance,
-        bs.max_disp,
-        bs.bumps,
-        bs.active,
-        bs.failure,
-        bs.survived,
-        bs.end_step,
-        bs.collision_point,
-        bs.obs,
-        bs.fail_on_collision,
-        bs.fail_on_loss,
-        bs.needs_distance,
-    )
-    record = (rec_base, rec, steps)
-    b, t, at = 0, 0, _jit.AT_SENSE
-    while True:
-        b, t, answer = _jit.run_loop(
-            b,
-            t,
-            at,
-            grid,
-            par,
-            world,
-            state,
-            scratch,
-            stacked.tables,
-            stacked.acts,
-            stacked.groups,
-            eps,
-            covers,
-            stacked.domains,
-            record,
-        )
-        if answer == _jit.DONE:
-            break
-        rows = np.array([b], dtype=i64)
-        if answer == _jit.FIX_OBJECTS:
-            atan = np.arctan2(offset[0, rows], offset[1, rows])
-            _jit.fix_objects(
-                rows,
-                atan,
-                bs.heading,
-                offset,
-                nrm,
-                uni,
-                bs._object_par,
-                sim.no_of_sensors,
-                step,
-                sim.no_obstacle,
-                bs.obs,
-            )
-            at = _jit.AT_DECIDE
-        elif answer == _jit.FIX_LOSS:
-            atan = np.arctan2(offset[0, rows], offset[1, rows])
-            _jit.fix_loss(
-                rows,
-                atan,
-                t,
-                bs.heading,
-                offset,
-                bs._object_par,
-                bs.active,
-                bs.failure,
-                bs.survived,
-                bs.end_step,
-            )
-            at = _jit.AT_END
-        else:  # GROW
-            covers = _grow(covers, max(2 * covers[0].shape[0], int(covers[5][0]) + n_b))
-            at = _jit.AT_DECIDE
+    scratch = _scratch(_jit, n_b, layout, stacked.max_cols, n_a, len(sim.ray_offsets))
+    covers = _drive(_jit, bs, par, world, state, scratch, stacked, eps, covers, record)
     # Every episode ran to its end: success is the failure code NONE, as the batch's
     # clock at MAX_STEP makes it (a batch whose episodes all failed early has none).
     bs.t = sim.max_step
     res = bs.results()
-    return _results(groups, sizes, stacked, schema, res, eps, covers, rec_base, rec, steps)
+    return _results(groups, sizes, stacked, schema, res, eps, covers, record)
+
+
+def _drive(
+    jit: ModuleType,
+    bs: BatchSim,
+    par: tuple,
+    world: tuple,
+    state: tuple,
+    scratch: Any,
+    stacked: StackedRules,
+    eps: tuple[np.ndarray, ...],
+    covers: tuple[np.ndarray, ...],
+    record: tuple,
+) -> tuple[np.ndarray, ...]:
+    """``zeigler._jit.run_loop`` until every episode ended, doing what it hands back: the
+    object sensors or the loss test by numpy's arctan2, room for covering rules; the
+    cover arrays at the end."""
+    g = bs.grid
+    grid = (g.flat, g.plane, g.stride, g.cell)
+    b, t, at = 0, 0, jit.AT_SENSE
+    while True:
+        rule_args = (stacked.tables, stacked.acts, stacked.groups, eps, covers, stacked.domains)
+        b, t, answer = jit.run_loop(b, t, at, grid, par, world, state, scratch, rule_args, record)
+        if answer == jit.DONE:
+            return covers
+        rows = np.array([b], dtype=np.int64)
+        offset = scratch.offset
+        if answer == jit.FIX_OBJECTS:
+            atan = np.arctan2(offset[0, rows], offset[1, rows])
+            objs, cols = bs.object_params, bs.columns
+            nrm, uni = scratch.nrm, scratch.uni
+            jit.fix_objects(rows, atan, bs.heading, offset, nrm, uni, objs, cols, bs.obs)
+            at = jit.AT_DECIDE
+        elif answer == jit.FIX_LOSS:
+            atan = np.arctan2(offset[0, rows], offset[1, rows])
+            jit.fix_loss(rows, atan, t, bs.heading, offset, bs.object_params, bs.ends)
+            at = jit.AT_END
+        else:  # GROW
+            covers = _grow(covers, max(2 * covers[0].shape[0], int(covers[5][0]) + bs.n))
+            at = jit.AT_DECIDE
+
+
+def _inference_state(stacked: StackedRules, sizes: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The inference state (``rulelang._jit.decide``): per episode its group, pending
+    sequence and position, firings in all and per rule, the R0 rules fired, its covering
+    rules' list."""
+    i64 = np.int64
+    n_b = int(sizes.sum())
+    ep_group = np.repeat(np.arange(sizes.size, dtype=i64), sizes)
+    n_of = stacked.n_rules[ep_group]
+    ep_fire_base = np.zeros(n_b, dtype=i64)
+    if n_b:
+        ep_fire_base[1:] = np.cumsum(n_of)[:-1]
+    return (
+        ep_group,
+        np.full(n_b, -1, dtype=i64),
+        np.zeros(n_b, dtype=i64),
+        np.zeros(n_b, dtype=i64),
+        ep_fire_base,
+        np.zeros(int(n_of.sum()), dtype=i64),
+        np.zeros(int(stacked.n_r0.sum()), dtype=np.bool_),
+        np.full(n_b, -1, dtype=i64),
+        np.full(n_b, -1, dtype=i64),
+    )
+
+
+def _recording(
+    jit: ModuleType, groups: Sequence[Group], sizes: np.ndarray, max_step: int, n_s: int
+) -> Any:
+    """Room for the recorded states: ``max_step`` rows for each recorded episode."""
+    i64 = np.int64
+    recorded = np.repeat(np.array([g.record for g in groups], dtype=bool), sizes)
+    base = np.full(recorded.size, -1, dtype=i64)
+    base[recorded] = np.arange(int(recorded.sum()), dtype=i64) * max_step
+    rows = np.zeros((int(recorded.sum()) * max_step, n_s), dtype=np.int32)
+    return jit.Recorded(base, rows, np.zeros(recorded.size, dtype=i64))
+
+
+def _scratch(
+    jit: ModuleType, n_b: int, layout: ObservationLayout, max_cols: int, n_a: int, n_rays: int
+) -> Any:
+    """The loop's scratch rows (``zeigler._jit.LoopScratch``)."""
+    i64 = np.int64
+    return jit.LoopScratch(
+        np.zeros((n_b, 1, layout.n_normals)),
+        np.zeros((n_b, 1, layout.n_uniforms)),
+        np.zeros((3, n_b)),
+        np.zeros((n_b, 2), dtype=i64),
+        np.zeros((n_b, n_a), dtype=i64),
+        np.zeros(max(max_cols, 1), dtype=i64),
+        np.zeros(n_a, dtype=i64),
+        _ray_cache(n_b, n_rays),
+    )
 
 
 def _ray_cache(n_b: int, n_rays: int) -> tuple[np.ndarray, ...]:
@@ -322,12 +302,13 @@ def _results(
     res: EpisodeResults,
     eps: tuple[np.ndarray, ...],
     covers: tuple[np.ndarray, ...],
-    rec_base: np.ndarray,
-    rec: np.ndarray,
-    steps: np.ndarray,
+    record: Any,
 ) -> tuple[GroupResult, ...]:
-    """Each group's :class:`GroupResult` from the loop's arrays."""
+    """Each group's :class:`GroupResult` from the loop's arrays (``record``: the
+    ``zeigler._jit.Recorded`` states)."""
     from rulelang.stacked import CoverBuilder
+
+    rec_base, rec, steps = record
 
     payoff = np.asarray(res.payoff, dtype=np.float64)
     success = np.asarray(res.success, dtype=bool)

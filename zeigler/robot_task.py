@@ -20,6 +20,7 @@ import numpy as np
 from robotsim.batch import run_episodes
 from robotsim.config import SimConfig
 from robotsim.controllers import BatchController, GroupedController
+from robotsim.observation import observation_layout
 from rulelang.ast import Rule
 from rulelang.engine import CoverConfig, EngineConfig
 from rulelang.schema import Schema
@@ -30,21 +31,17 @@ from zeigler.task import EvalRequest, Evaluation
 
 __all__ = ["RobotTask", "default_engine_config", "split_evenly"]
 
-#: Internal sensors covering never conditions on (a rule on ``time`` would fire once).
-INTERNAL_SENSORS = ("last_turn", "time", "steps")
-
 
 def default_engine_config(task: str, sim: SimConfig | None = None, window: int = 2) -> EngineConfig:
-    """Engine defaults for a task: covering ignores internal sensors and, for ``avoid``
-    (``track``), the object sensors (the sonars), which that species cannot use."""
-    c = sim or SimConfig()
-    sonar = tuple(f"asonar_{i}" for i in range(1, c.no_of_sensors + 1))
-    objs = tuple(f"o_s_{i}" for i in range(1, c.no_of_object_sensors + 1))
-    exclude: tuple[str, ...] = INTERNAL_SENSORS
+    """Engine defaults for a task: covering ignores the internal sensors (a rule on
+    ``time`` would fire once; ``robotsim.observation``) and, for ``avoid`` (``track``),
+    the object sensors (the sonars), which that species cannot use."""
+    layout = observation_layout(sim or SimConfig())
+    exclude = layout.internal_names
     if task == "avoid":
-        exclude += objs
+        exclude += layout.object_names
     elif task == "track":
-        exclude += sonar
+        exclude += layout.sonar_names
     return EngineConfig(cover=CoverConfig(window=window, exclude=exclude))
 
 
@@ -167,18 +164,20 @@ class RobotTask:
 
     @property
     def condition_sensors(self) -> tuple[str, ...]:
-        """Sensors the racing learner's operators may condition on: all but the clock
+        """Sensors the racing learner's operators may condition on: all but the clocks
         (``time``, ``steps``), and on ``avoid`` the object sensors, which that task
         ignores."""
-        objs = {f"o_s_{i}" for i in range(1, self.sim_config.no_of_object_sensors + 1)}
-        skip = {"time", "steps"} | (objs if self.name == "avoid" else set())
+        layout = observation_layout(self.sim_config)
+        skip = set(layout.clock_names)
+        if self.name == "avoid":
+            skip |= set(layout.object_names)
         return tuple(s for s in self.schema.sensor_names if s not in skip)
 
     @property
     def memory_sensors(self) -> dict[str, str]:
         """Sensors that remember a control variable: ``last_turn`` is the last
         ``change_in_angle`` (the racing learner's ``hold`` operator)."""
-        return {"last_turn": "change_in_angle"}
+        return observation_layout(self.sim_config).memory
 
     @property
     def batch_key(self) -> object:
