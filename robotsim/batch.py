@@ -25,7 +25,7 @@ import numpy as np
 from robotsim.config import SimConfig
 from robotsim.controllers import BatchController
 from robotsim.observation import observation_layout
-from robotsim.robot import RobotArrays, action_limits, apply_action, clip_actions
+from robotsim.robot import action_limits, apply_action, clip_actions, start_arrays
 from robotsim.sensors import (
     PaddedGrid,
     apply_object_noise,
@@ -130,16 +130,8 @@ class BatchSim:
         self.n = b
         self._set_tasks(task)
         self.grid = PaddedGrid(scenarios.occupancy, config.cell_size)
-        self.x = scenarios.robot_start[:, 0].astype(float).copy()
-        self.y = scenarios.robot_start[:, 1].astype(float).copy()
-        self.heading = np.mod(scenarios.robot_heading.astype(float), 360.0)
-        self.speed = np.full(b, config.initial_speed, dtype=np.int64)
-        self.last_turn = np.zeros(b, dtype=np.int64)
-        self.moved = np.zeros(b, dtype=np.int64)
-        self.distance = np.zeros(b)
-        self.max_disp = np.zeros(b)
-        self.bumps = np.zeros(b, dtype=np.int64)
-        self.robot = RobotArrays(
+        self.robot = start_arrays(scenarios.robot_start, scenarios.robot_heading, config)
+        (
             self.x,
             self.y,
             self.heading,
@@ -149,7 +141,7 @@ class BatchSim:
             self.distance,
             self.max_disp,
             self.bumps,
-        )
+        ) = self.robot
         self.t = 0
         self.active = np.ones(b, dtype=bool)
         self.failure = np.zeros(b, dtype=np.int8)

@@ -1,12 +1,12 @@
 """A plain, single-episode reference simulator (no vectorisation) to check the batched one.
 
-It shares only the configuration and the scenario generation (world, starts, object
-path, noise draws) with :mod:`robotsim.batch`. Stepping and sensing are written
-again here, scalar by scalar, and the ray caster is a different algorithm: a slab
-test against every obstacle cell near the robot instead of a grid walk. Both should
-give the same trajectories (to float rounding, about 1e-9) and the same quantised
-readings and payoffs.
-"""
+It shares only the configuration, the observation layout (which column and which
+noise draw is which sensor's, :mod:`robotsim.observation`) and the scenario generation
+(world, starts, object path, noise draws) with :mod:`robotsim.batch`. Stepping and
+sensing are written again here, scalar by scalar, and the ray caster is a different
+algorithm: a slab test against every obstacle cell near the robot instead of a grid
+walk. Both should give the same trajectories (to float rounding, about 1e-9) and the
+same quantised readings and payoffs."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from robotsim.config import ACTION_NAMES, SimConfig, obs_names
 from robotsim.controllers import BatchController, Controller, SingleFromBatch
-from robotsim.observation import observation_layout
+from robotsim.observation import ObservationLayout, observation_layout
 from robotsim.streams import EpisodeStreams
 from robotsim.tasks import Failure, Task, get_task, progress
 from robotsim.world import Scenarios, SeedLike, generate_scenarios
@@ -149,11 +149,16 @@ class _Robot:
 
 
 def _sonar(
-    world: _Map, bot: _Robot, normals: np.ndarray, uni: np.ndarray, config: SimConfig
+    world: _Map,
+    bot: _Robot,
+    normals: np.ndarray,
+    uni: np.ndarray,
+    lay: ObservationLayout,
+    config: SimConfig,
 ) -> list[int]:
     """The sonar cells' readings: the least of each cell's rays, then a miss, noise or a
-    ghost (``normals`` and ``uni`` of the sonar: miss, ghost, ghost distance in turn)."""
-    lay = observation_layout(config)
+    ghost (``normals``: the sonar's; ``uni``: the step's, the layout's miss, ghost and
+    ghost distance draws read)."""
     miss, ghost, ghost_d = uni[lay.sonar_miss], uni[lay.sonar_ghost], uni[lay.ghost_distance]
     reach = float(config.range_of_sensor)
     near = world.near(bot.x, bot.y, reach)
@@ -196,7 +201,7 @@ def _observe(world: _Map, sc: Scenarios, t: int, bot: _Robot, config: SimConfig)
     lay = observation_layout(config)
     nrm, uni = sc.normals[0, t], sc.uniforms[0, t]
     reading = [0] * lay.n_obs
-    reading[lay.sonar] = _sonar(world, bot, nrm[lay.sonar_normals], uni, config)
+    reading[lay.sonar] = _sonar(world, bot, nrm[lay.sonar_normals], uni, lay, config)
     obj = sc.object_path[0, t]
     reading[lay.objects] = _objects(bot, obj, nrm[lay.object_normals], uni[lay.object_miss], config)
     reading[lay.speed] = bot.speed

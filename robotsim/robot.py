@@ -9,7 +9,14 @@ import numpy as np
 
 from robotsim.config import SimConfig
 
-__all__ = ["ActionLimits", "RobotArrays", "action_limits", "apply_action", "clip_actions"]
+__all__ = [
+    "ActionLimits",
+    "RobotArrays",
+    "action_limits",
+    "apply_action",
+    "clip_actions",
+    "start_arrays",
+]
 
 
 class RobotArrays(NamedTuple):
@@ -33,6 +40,24 @@ class RobotArrays(NamedTuple):
     distance: np.ndarray
     max_disp: np.ndarray
     bumps: np.ndarray
+
+
+def start_arrays(start: np.ndarray, heading: np.ndarray, config: SimConfig) -> RobotArrays:
+    """The B robots at their start ``(B, 2)``, heading ``(B,)`` degrees (wrapped to [0, 360)),
+    at the initial speed, before any step."""
+    b = start.shape[0]
+    zeros = np.zeros(b, dtype=np.int64)
+    return RobotArrays(
+        x=start[:, 0].astype(float).copy(),
+        y=start[:, 1].astype(float).copy(),
+        heading=np.mod(heading.astype(float), 360.0),
+        speed=np.full(b, config.initial_speed, dtype=np.int64),
+        last_turn=zeros,
+        moved=zeros.copy(),
+        distance=np.zeros(b),
+        max_disp=np.zeros(b),
+        bumps=zeros.copy(),
+    )
 
 
 class ActionLimits(NamedTuple):

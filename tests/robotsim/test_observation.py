@@ -54,14 +54,25 @@ def kernels(on: bool) -> Iterator[None]:
 
 @pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
 def test_columns_and_draws_partition_the_vectors(cfg: SimConfig) -> None:
-    """Every column is one sensor's, named once; the noise slices tile the draws; the
-    kernels' positions are the slices' starts."""
+    """Every column is one sensor's, named once, its group's columns consecutive; the
+    layout's positions are its groups'; the noise slices tile the draws; the kernels'
+    positions are the slices' starts."""
     lay = observation_layout(cfg)
     assert lay.names == obs_names(cfg) and lay.n_obs == cfg.n_obs == len(set(lay.names))
-    cols = np.zeros(lay.n_obs, dtype=int)
-    for part in (lay.speed, lay.sonar, lay.objects, lay.last_turn, lay.time, lay.steps):
-        cols[part] += 1
-    assert (cols == 1).all()
+    cols = np.arange(lay.n_obs)
+    group = np.array([s.group for s in lay.sensors])
+    for g in dict.fromkeys(group):
+        where = np.flatnonzero(group == g)
+        assert (np.diff(where) == 1).all(), g
+    for g, pos in (
+        ("speed", lay.speed),
+        ("sonar", lay.sonar),
+        ("object", lay.objects),
+        ("last_turn", lay.last_turn),
+        ("time", lay.time),
+        ("steps", lay.steps),
+    ):
+        np.testing.assert_array_equal(np.atleast_1d(cols[pos]), np.flatnonzero(group == g))
     assert len(lay.sonar_names) == cfg.no_of_sensors
     assert len(lay.object_names) == cfg.no_of_object_sensors
     for n, parts in (
@@ -74,6 +85,7 @@ def test_columns_and_draws_partition_the_vectors(cfg: SimConfig) -> None:
         assert (draws == 1).all()
     k = lay.columns
     assert (k.speed, k.sonar, k.objects) == (lay.speed, lay.sonar.start, lay.objects.start)
+    assert (k.last_turn, k.time, k.steps) == (lay.last_turn, lay.time, lay.steps)
     assert (k.object_normals, k.object_miss) == (lay.object_normals.start, lay.object_miss.start)
     sc = generate_scenarios([1, 2], cfg)
     assert sc.normals.shape[2] == lay.n_normals and sc.uniforms.shape[2] == lay.n_uniforms
@@ -112,8 +124,8 @@ def test_the_gym_space_is_the_layout(cfg: SimConfig) -> None:
 @pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
 def test_covering_and_racing_read_the_layout(cfg: SimConfig) -> None:
     lay = observation_layout(cfg)
-    assert lay.internal_names == ("last_turn", "time", "steps")
-    assert set(lay.clock_names) == {"time", "steps"}
+    assert {"last_turn", *lay.clock_names} <= set(lay.internal_names)
+    assert {"time", "steps"} <= set(lay.clock_names)
     for task, skipped in (("avoid", lay.object_names), ("track", lay.sonar_names)):
         assert default_engine_config(task, cfg).cover.exclude == lay.internal_names + skipped
         rt = RobotTask(task, cfg)

@@ -11,8 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from simhelpers import EXACT, ConstantController, make_scenario
 
-from robotsim import BatchSim, Failure, SimConfig, run_episodes
+from robotsim import BatchSim, Failure, SimConfig, observation_layout, run_episodes
 from robotsim.sensors import apply_object_noise, apply_sonar_noise, object_view, quantise
+
+LAYOUT = observation_layout(SimConfig())
+CENTRE = LAYOUT.column("asonar_4")  # the central sonar cell
 
 
 def first_obs(config: SimConfig, **kw: object) -> np.ndarray:
@@ -23,15 +26,15 @@ def first_obs(config: SimConfig, **kw: object) -> np.ndarray:
 def test_sonar_reads_distance_to_cell_face() -> None:
     # Robot at x=100 facing +x; obstacle cell column 8 spans x 160..180 on row 5 (y 100..120).
     o = first_obs(EXACT, robot=(100.0, 110.0), heading=0.0, obstacles=((8, 5),))
-    assert o[4] == 60  # asonar_4 is the central cell
+    assert o[CENTRE] == 60
     # Its neighbours' inner rays (±7.5°) meet the same face at 60.5; ±17.5° and beyond miss.
-    assert list(o[1:8]) == [220, 220, 60, 60, 60, 220, 220]
+    assert list(o[LAYOUT.sonar]) == [220, 220, 60, 60, 60, 220, 220]
 
 
 def test_quantisation_rounds_to_step() -> None:
     # Face at x=160, robot at x=106.2 → 53.8 → 50; at 104.9 → 55.1 → 60 (rounded to nearest).
-    assert first_obs(EXACT, robot=(106.2, 110.0), heading=0.0, obstacles=((8, 5),))[4] == 50
-    assert first_obs(EXACT, robot=(104.9, 110.0), heading=0.0, obstacles=((8, 5),))[4] == 60
+    assert first_obs(EXACT, robot=(106.2, 110.0), heading=0.0, obstacles=((8, 5),))[CENTRE] == 50
+    assert first_obs(EXACT, robot=(104.9, 110.0), heading=0.0, obstacles=((8, 5),))[CENTRE] == 60
     d = np.array([0.0, 4.9, 5.1, 199.0, 204.0, 500.0])
     q = quantise(d, np.array([True] * 5 + [False]), EXACT, EXACT.range_of_sensor)
     assert list(q) == [0, 0, 10, 200, 200, 220]
@@ -154,7 +157,7 @@ def test_object_sensors_never_report_two_at_once(task: str) -> None:
     cfg = SimConfig()
     res = run_episodes(task, ConstantController(5, 10), range(60), cfg, record=True)
     assert res.trajectories is not None
-    o = res.trajectories.obs[:, :, 8:11]
+    o = res.trajectories.obs[:, :, LAYOUT.objects]
     assert ((o < cfg.no_obstacle) & (o >= 0)).sum(axis=2).max() <= 1
 
 
@@ -163,13 +166,15 @@ def test_observations_are_on_the_schema_grid() -> None:
     res = run_episodes("combined", ConstantController(5, -10), range(40), cfg, record=True)
     assert res.trajectories is not None
     obs = res.trajectories.obs
-    valid = obs[:, :, 0] >= 0
+    valid = obs[:, :, LAYOUT.speed] >= 0
     o = obs[valid]
     assert o.dtype == np.int64
-    assert set(np.unique(o[:, 0])) <= set(range(0, 41, 5))
-    assert set(np.unique(o[:, 1:11])) <= set(range(0, 201, 10)) | {220}
-    assert set(np.unique(o[:, 11])) <= {-10, 0, 10}
-    assert o[:, 12].max() <= cfg.max_step and (o[:, 13] <= o[:, 12]).all()
+    assert set(np.unique(o[:, LAYOUT.speed])) <= set(range(0, 41, 5))
+    for part in (LAYOUT.sonar, LAYOUT.objects):
+        assert set(np.unique(o[:, part])) <= set(range(0, 201, 10)) | {220}
+    assert set(np.unique(o[:, LAYOUT.last_turn])) <= {-10, 0, 10}
+    time, steps = o[:, LAYOUT.time], o[:, LAYOUT.steps]
+    assert time.max() <= cfg.max_step and (steps <= time).all()
 
 
 def test_noise_in_the_running_simulator() -> None:
@@ -188,10 +193,10 @@ def test_noise_in_the_running_simulator() -> None:
         uniforms=rng.random((b, *one.uniforms.shape[1:])),
     )
     obs = BatchSim("avoid", sc, cfg).observe()
-    centre = obs[:, 4]  # true distance 60
+    centre = obs[:, CENTRE]  # true distance 60
     echo = centre[centre < cfg.no_obstacle]
     assert abs((centre == cfg.no_obstacle).mean() - 0.1) < 0.015
     assert abs(echo.mean() - 60.0) < 0.5
     assert 5.0 < echo.std() < 8.0  # 6.0 widened by the 10-unit quantisation
-    empty = obs[:, 1]  # sonar_1 sees nothing in range
+    empty = obs[:, LAYOUT.column("asonar_1")]  # it sees nothing in range
     assert abs((empty < cfg.no_obstacle).mean() - 0.05) < 0.012
