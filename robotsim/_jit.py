@@ -4,6 +4,12 @@ object's path (docs/design.md D11) and the batch simulator's per-step work (docs
 :func:`step_kernel` / :func:`loss_kernel` for ``BatchSim.step``, each pair with numpy's
 ``arctan2`` called between them (numpy's SIMD arctan2 is not libm's here).
 
+The kernels take their parameters as named tuples (``robotsim.observation.Columns``,
+``robotsim.sensors.SonarParams`` …). Those called every simulator step
+(:func:`observe_kernel`, :func:`object_obs_kernel`, :func:`step_kernel`,
+:func:`loss_kernel`) also take them as plain tuples (``tuple(t)``) and rebuild them:
+numba types a plain tuple in C, a named one in Python, about 1 µs a tuple a call.
+
 Each kernel is a plain loop doing the numpy reference's IEEE operations one value at a
 time, in the same order, so the results are the very same floats (no fastmath: LLVM
 then neither reorders nor contracts ``a * b + c`` into an FMA). Ties and signed zeros
@@ -34,11 +40,11 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 
 from robotsim import _numba_cache
+from robotsim.observation import Columns
+from robotsim.robot import ActionLimits, RobotArrays
+from robotsim.sensors import ObjectParams, SonarParams
 
 if TYPE_CHECKING:
-    from robotsim.observation import Columns
-    from robotsim.robot import ActionLimits, RobotArrays
-    from robotsim.sensors import ObjectParams, SonarParams
     from robotsim.target import FreeSpace, ObjectMotion
 
 __all__ = [
@@ -256,104 +262,131 @@ def walk_rays_kernel(
 
 
 @_njit_inline
-def _free(space: FreeSpace, base: float, px: float, py: float) -> bool:
-    """``robotsim.target._FreeTest`` for one point: inside the margin box and a free cell
-    (``space``: a ``robotsim.target.FreeSpace``)."""
-    lo, cs = space.lo, space.cell
-    if not (px >= lo and py >= lo and px <= space.hix and py <= space.hiy):
+def _free(
+    free: np.ndarray,
+    base: float,
+    px: float,
+    py: float,
+    lo: float,
+    hix: float,
+    hiy: float,
+    cs: float,
+    exact_div: bool,
+    nc: int,
+) -> bool:
+    """``robotsim.target._FreeTest`` for one point: inside the margin box and a free cell."""
+    if not (px >= lo and py >= lo and px <= hix and py <= hiy):
         return False
-    if space.exact_div:
+    if exact_div:
         fx = np.floor(px / cs)
         fy = np.floor(py / cs)
     else:
         fx = _floor_divide(px, cs)
         fy = _floor_divide(py, cs)
-    idx = fy * space.cols
+    idx = fy * nc
     idx += fx
     idx += base
     k = np.int64(idx)
-    return bool(space.free[min(max(k, 0), space.free.shape[0] - 1)])
+    return bool(free[min(max(k, 0), free.shape[0] - 1)])
 
 
 @_njit_inline
 def _probe_free(
-    space: FreeSpace, base: float, a: float, x: float, y: float, fr: np.ndarray, look: float
+    free: np.ndarray,
+    base: float,
+    ca: float,
+    sa: float,
+    x: float,
+    y: float,
+    fr: np.ndarray,
+    look: float,
+    lo: float,
+    hix: float,
+    hiy: float,
+    cs: float,
+    exact_div: bool,
+    nc: int,
 ) -> bool:
-    """Every look-ahead point of the probe along ``a`` (radians) is free."""
-    ca = np.cos(a)
-    sa = np.sin(a)
+    """Every look-ahead point of one probe direction (cos ``ca``, sin ``sa``) is free."""
     for j in range(fr.shape[0]):
         px = ca * fr[j] * look + x
         py = sa * fr[j] * look + y
-        if not _free(space, base, px, py):
+        if not _free(free, base, px, py, lo, hix, hiy, cs, exact_div, nc):
             return False
     return True
 
 
 @_njit_inline
-def _object_turn(
-    space: FreeSpace,
+def _side_turn(
+    free: np.ndarray,
     base: float,
     h: float,
     x: float,
     y: float,
-    rate: float,
     left: int,
-    motion: ObjectMotion,
+    fr: np.ndarray,
+    look: float,
+    probes: np.ndarray,
+    turn_table: np.ndarray,
+    lo: float,
+    hix: float,
+    hiy: float,
+    cs: float,
+    exact_div: bool,
+    nc: int,
 ) -> float:
-    """The turning rate after the look-ahead from ``(x, y)`` along heading ``h``: ``rate``
-    when the centre probe is free, else the table's turn for the free side probes and
-    the side tried first (``left``, the table offset)."""
-    fr, look, probes = motion.fractions, motion.lookahead, motion.probes
-    if _probe_free(space, base, h * _DEG, x, y, fr, look):
-        return rate
+    """The turn table's rate for the free side probes from ``(x, y)`` along heading ``h``
+    and the side tried first (``left``, the table offset)."""
     code = 0
     for p in range(probes.shape[0]):
         a = h + probes[p]
         a *= _DEG
-        if _probe_free(space, base, a, x, y, fr, look):
+        ca = np.cos(a)
+        sa = np.sin(a)
+        if _probe_free(free, base, ca, sa, x, y, fr, look, lo, hix, hiy, cs, exact_div, nc):
             code += 1 << p
-    return motion.turn_table[code + left]
+    return turn_table[code + left]
 
 
 @_njit_inline
-def _step_to(
-    space: FreeSpace, base: float, h: float, x: float, y: float, v: float, half_v: float
-) -> tuple[bool, float, float]:
-    """Whether the step of ``v`` along heading ``h`` (degrees) ends, and passes its
-    midpoint, in free space; and its end point."""
-    a = h * _DEG
-    ca = np.cos(a)
-    sa = np.sin(a)
-    nx = ca * v + x
-    ny = sa * v + y
-    ok = _free(space, base, nx, ny) and _free(space, base, ca * half_v + x, sa * half_v + y)
-    return ok, nx, ny
-
-
-@_njit_inline
-def _object_move(
-    space: FreeSpace, base: float, h: float, new_h: float, x: float, y: float, motion: ObjectMotion
-) -> tuple[float, float, float, bool]:
-    """The next position and heading (before wrapping), and whether it is the chosen
-    heading ``new_h``: else the nearest free fallback heading, else waiting at ``h``."""
-    v, half_v, fallback = motion.speed, motion.half_speed, motion.fallback
-    ok, nx, ny = _step_to(space, base, new_h, x, y, v, half_v)
-    if ok:
-        return nx, ny, new_h, True
+def _fallback(
+    free: np.ndarray,
+    base: float,
+    h: float,
+    new_h: float,
+    x: float,
+    y: float,
+    v: float,
+    half_v: float,
+    fallback: np.ndarray,
+    lo: float,
+    hix: float,
+    hiy: float,
+    cs: float,
+    exact_div: bool,
+    nc: int,
+) -> tuple[float, float, float]:
+    """The step along the nearest free heading of ``new_h + fallback``: its end point and
+    heading; the object waits at ``(x, y)``, heading ``h``, when none is free."""
     for j in range(fallback.shape[0]):
         cand = new_h + fallback[j]
-        ok, ex, ey = _step_to(space, base, cand, x, y, v, half_v)
-        if ok:
-            return ex, ey, cand, False
-    return x, y, h, False
+        cang = cand * _DEG
+        ca = np.cos(cang)
+        sa = np.sin(cang)
+        ex = ca * v + x
+        ey = sa * v + y
+        if _free(free, base, ex, ey, lo, hix, hiy, cs, exact_div, nc) and _free(
+            free, base, ca * half_v + x, sa * half_v + y, lo, hix, hiy, cs, exact_div, nc
+        ):
+            return ex, ey, cand
+    return x, y, h
 
 
 @_njit_inline
 def _object_path(
-    space: FreeSpace,
-    base: float,
     e: int,
+    space: FreeSpace,
+    be: float,
     start: np.ndarray,
     heading0: np.ndarray,
     noise: np.ndarray,
@@ -363,7 +396,8 @@ def _object_path(
     head: np.ndarray,
 ) -> None:
     """Episode ``e``'s path and headings (:func:`object_paths_kernel`)."""
-    pers, mt = motion.persistence, motion.max_turn
+    free, lo, hix, hiy, cs, exact_div, nc = space
+    pers, mt, v, half_v, look, fr, probes, turn_table, fallback = motion
     x = start[e, 0]
     y = start[e, 1]
     h = heading0[e]
@@ -373,11 +407,31 @@ def _object_path(
     rate = 0.0
     for t in range(noise.shape[1]):
         rate = _min(_max(pers * rate + noise[e, t], -mt), mt)
-        rate = _object_turn(space, base, h, x, y, rate, left_code[e, t], motion)
-        x, y, new_h, chosen = _object_move(space, base, h, h + rate, x, y, motion)
-        if not chosen:
+        a = h * _DEG
+        ca = np.cos(a)
+        sa = np.sin(a)
+        if not _probe_free(free, be, ca, sa, x, y, fr, look, lo, hix, hiy, cs, exact_div, nc):
+            rate = _side_turn(
+                free, be, h, x, y, left_code[e, t], fr, look, probes, turn_table,
+                lo, hix, hiy, cs, exact_div, nc,
+            )  # fmt: skip
+        new_h = h + rate
+        ha = new_h * _DEG
+        ca = np.cos(ha)
+        sa = np.sin(ha)
+        nx = ca * v + x
+        ny = sa * v + y
+        ok = _free(free, be, nx, ny, lo, hix, hiy, cs, exact_div, nc) and _free(
+            free, be, ca * half_v + x, sa * half_v + y, lo, hix, hiy, cs, exact_div, nc
+        )
+        if not ok:
+            nx, ny, new_h = _fallback(
+                free, be, h, new_h, x, y, v, half_v, fallback, lo, hix, hiy, cs, exact_div, nc
+            )
             rate = 0.0
         h = numpy_mod(new_h, 360.0)
+        x = nx
+        y = ny
         path[e, t + 1, 0] = x
         path[e, t + 1, 1] = y
         head[e, t + 1] = h
@@ -405,7 +459,7 @@ def object_paths_kernel(
     * look + x`` for the probes, ``cos(a) * v + x`` for the step.
     """
     for e in range(start.shape[0]):
-        _object_path(space, base[e], e, start, heading0, noise, left_code, motion, path, head)
+        _object_path(e, space, base[e], start, heading0, noise, left_code, motion, path, head)
 
 
 @_njit
@@ -486,7 +540,7 @@ def _object_which(
 
 
 #: how far libm's arctan2 may be from numpy's (radians): the largest difference seen
-#: is one unit in the last place (4.4e-16, tests/robotsim/test_sim_fused.py); a margin
+#: is one unit in the last place (4.4e-16, tests/robotsim/test_sim_streams_jit.py); a margin
 #: of thousands of them
 ATAN2_MARGIN = 1e-12
 
@@ -645,35 +699,20 @@ def observe_row(
                 v = _walk_one(flat, plane, stride, c, i, xi, yi, np.cos(a), np.sin(a), rng)
             d = v if j == 0 else _min(d, v)
             k += 1
-        obs[i, cols.sonar + s] = _sonar_reading(d, s, normals, uniforms, ni, nt, sonar, cols)
+        # a miss, Gaussian noise or a ghost (robotsim.sensors.apply_sonar_noise); written
+        # out here, not in a helper: inlined, one costs this loop about 5%
+        seen = np.isfinite(d)
+        real = seen and uniforms[ni, nt, cols.sonar_miss + s] >= sonar.miss_prob
+        ghost = uniforms[ni, nt, cols.sonar_ghost + s] < sonar.ghost_prob and not seen
+        noisy = d + sonar.noise_sd * normals[ni, nt, cols.sonar_normals + s] if real else 0.0
+        if ghost:
+            noisy = uniforms[ni, nt, cols.ghost_distance + s] * rng
+        obs[i, cols.sonar + s] = _quantise(noisy, real or ghost, sonar.step, rng, sonar.no_obstacle)
     if use_rays:
         ray_xy[i, 0] = xi
         ray_xy[i, 1] = yi
     _object_offset(xi, yi, object_path[i, t, 0], object_path[i, t, 1], r, offset)
     state_row(obs, i, t, cols, robot)
-
-
-@_njit_inline
-def _sonar_reading(
-    d: float,
-    s: int,
-    normals: np.ndarray,
-    uniforms: np.ndarray,
-    ni: int,
-    nt: int,
-    sonar: SonarParams,
-    cols: Columns,
-) -> int:
-    """Sonar cell ``s``'s reading of true distance ``d`` (``inf``: nothing in range): a
-    miss, Gaussian noise or a ghost (``robotsim.sensors.apply_sonar_noise``), quantised."""
-    rng = sonar.max_range
-    seen = np.isfinite(d)
-    real = seen and uniforms[ni, nt, cols.sonar_miss + s] >= sonar.miss_prob
-    ghost = uniforms[ni, nt, cols.sonar_ghost + s] < sonar.ghost_prob and not seen
-    noisy = d + sonar.noise_sd * normals[ni, nt, cols.sonar_normals + s] if real else 0.0
-    if ghost:
-        noisy = uniforms[ni, nt, cols.ghost_distance + s] * rng
-    return _quantise(noisy, real or ghost, sonar.step, rng, sonar.no_obstacle)
 
 
 @_njit
@@ -684,14 +723,14 @@ def observe_kernel(
     c: float,
     idx: np.ndarray,
     t: int,
-    robot: RobotArrays,
+    robot: tuple,
     ray_offsets: np.ndarray,
     rays_per_cell: int,
     normals: np.ndarray,
     uniforms: np.ndarray,
     object_path: np.ndarray,
-    sonar: SonarParams,
-    cols: Columns,
+    sonar: tuple,
+    cols: tuple,
     obs: np.ndarray,
     offset: np.ndarray,
 ) -> None:
@@ -701,11 +740,13 @@ def observe_kernel(
     Writes the observation rows of ``obs`` at the layout's ``cols``
     (``robotsim.observation.Columns``) and the object's offsets (``dy``, ``dx``,
     distance) into ``offset`` ``(3, len(idx))``. ``robot`` is a
-    ``robotsim.robot.RobotArrays``, ``sonar`` a ``robotsim.sensors.SonarParams``. Each
+    ``robotsim.robot.RobotArrays``, ``sonar`` a ``robotsim.sensors.SonarParams``, each
+    (and ``cols``) a named or a plain tuple. Each
     sonar ray is the walk (:func:`_walk_one`) along ``cos((h + offset) * DEG)``; a cell
     reads the least of its rays, then noise and :func:`_quantise` as in the numpy code
     (docs/design.md §2).
     """
+    robot, sonar, cols = RobotArrays(*robot), SonarParams(*sonar), Columns(*cols)
     none = np.zeros((0, 0))
     rays = (none, none, none, none, none)
     for r in range(idx.shape[0]):
@@ -768,13 +809,14 @@ def object_obs_kernel(
     offset: np.ndarray,
     normals: np.ndarray,
     uniforms: np.ndarray,
-    objs: ObjectParams,
-    cols: Columns,
+    objs: tuple,
+    cols: tuple,
     obs: np.ndarray,
 ) -> None:
     """The object-sensor columns of ``obs`` for rows ``idx``: :func:`_object_which` with
     ``atan = np.arctan2(offset[0], offset[1])``, misses, noise, :func:`_quantise`
-    (``objs``: a ``robotsim.sensors.ObjectParams``)."""
+    (``objs``: a ``robotsim.sensors.ObjectParams``; it and ``cols`` named or plain tuples)."""
+    objs, cols = ObjectParams(*objs), Columns(*cols)
     for r in range(idx.shape[0]):
         i = idx[r]
         dist = offset[2, r]
@@ -869,8 +911,8 @@ def step_kernel(
     idx: np.ndarray,
     t: int,
     actions: np.ndarray,
-    limits: ActionLimits,
-    robot: RobotArrays,
+    limits: tuple,
+    robot: tuple,
     robot_start: np.ndarray,
     fail_on_collision: np.ndarray,
     ends: tuple,
@@ -887,8 +929,9 @@ def step_kernel(
     2)``. Per row (:func:`step_row`): clip and apply the action, walk the swept segment
     (:func:`_walk_one`), then stop (collision or bump) or move, and the distance
     bookkeeping; the object's offset at ``t + 1`` goes to ``offset`` as in
-    :func:`observe_kernel`.
+    :func:`observe_kernel` (``limits`` and ``robot`` named or plain tuples).
     """
+    limits, robot = ActionLimits(*limits), RobotArrays(*robot)
     for r in range(idx.shape[0]):
         i = idx[r]
         step_row(
@@ -920,14 +963,15 @@ def loss_kernel(
     heading: np.ndarray,
     atan: np.ndarray,
     offset: np.ndarray,
-    objs: ObjectParams,
+    objs: tuple,
     fail_on_loss: np.ndarray,
     ends: tuple,
     lost_code: int,
 ) -> None:
     """The loss test of :func:`step_kernel`'s rows: an active row with ``fail_on_loss``
     whose object no sensor sees (:func:`_object_which`) ends with ``lost_code`` at ``t``
-    (``ends`` as :func:`step_row`'s)."""
+    (``ends`` as :func:`step_row`'s; ``objs`` a named or plain tuple)."""
+    objs = ObjectParams(*objs)
     active, failure, survived, end_step, _ = ends
     for r in range(idx.shape[0]):
         i = idx[r]

@@ -157,6 +157,11 @@ class BatchSim:
         self.object_params = object_params(config)
         self.limits = action_limits(config)
         self.columns = self.layout.columns
+        # ... passed as plain tuples, cheaper for numba to type on every call (robotsim._jit)
+        self._plain = tuple(
+            tuple(t)
+            for t in (self.robot, self.sonar_params, self.object_params, self.columns, self.limits)
+        )
         # The kernels read the scenario arrays as float64 (as the numpy code computes).
         self._fusable = isinstance(scenarios, Scenarios) and all(
             a.dtype == np.float64
@@ -303,6 +308,7 @@ class BatchSim:
         g = self.grid
         sc = self.sc
         assert isinstance(sc, Scenarios)  # observe() checked it
+        robot, sonar, objs, cols, _ = self._plain
         offset = np.empty((3, idx.size))
         jit.observe_kernel(
             g.flat,
@@ -311,14 +317,14 @@ class BatchSim:
             g.cell,
             idx,
             t,
-            self.robot,
+            robot,
             self._ray_offsets,
             c.rays_per_cell,
             sc.normals,
             sc.uniforms,
             sc.object_path,
-            self.sonar_params,
-            self.columns,
+            sonar,
+            cols,
             self.obs,
             offset,
         )
@@ -331,8 +337,8 @@ class BatchSim:
             offset,
             sc.normals,
             sc.uniforms,
-            self.object_params,
-            self.columns,
+            objs,
+            cols,
             self.obs,
         )
 
@@ -340,6 +346,7 @@ class BatchSim:
         """:meth:`_step_numpy` by :func:`robotsim._jit.step_kernel` and
         :func:`~robotsim._jit.loss_kernel`, with numpy's arctan2 between them."""
         g = self.grid
+        robot, _, objs, _, limits = self._plain
         clipped = np.empty((idx.size, 2), dtype=np.int64)
         offset = np.empty((3, idx.size))
         jit.step_kernel(
@@ -350,8 +357,8 @@ class BatchSim:
             idx,
             t,
             np.ascontiguousarray(acts, dtype=np.float64),
-            self.limits,
-            self.robot,
+            limits,
+            robot,
             self.sc.robot_start,
             self.fail_on_collision,
             self.ends,
@@ -371,7 +378,7 @@ class BatchSim:
                 self.heading,
                 atan,
                 offset,
-                self.object_params,
+                objs,
                 self.fail_on_loss,
                 self.ends,
                 int(Failure.LOST),

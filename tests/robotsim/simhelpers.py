@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robotsim import EpisodeStreams, Scenarios, SimConfig
+from robotsim import EpisodeStreams, Scenarios, SimConfig, observation_layout
 
 
 def make_scenario(
@@ -24,15 +24,15 @@ def make_scenario(
     ox, oy = obj if obj is not None else (robot[0] + 50.0, robot[1])
     path = np.empty((1, t1, 2))
     path[..., 0], path[..., 1] = ox, oy
-    ns, no = config.no_of_sensors, config.no_of_object_sensors
+    layout = observation_layout(config)
     return Scenarios(
         occupancy=occ,
         robot_start=np.array([robot], dtype=float),
         robot_heading=np.array([heading], dtype=float),
         object_path=path,
         object_heading=np.zeros((1, t1)),
-        normals=np.zeros((1, t1, ns + no)),
-        uniforms=np.full((1, t1, 3 * ns + no), 0.5),
+        normals=np.zeros((1, t1, layout.n_normals)),
+        uniforms=np.full((1, t1, layout.n_uniforms), 0.5),
     )
 
 
