@@ -14,7 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from robotsim.config import ACTION_NAMES, SimConfig, obs_names
-from robotsim.observation import observation_layout
+from robotsim.observation import ObservationLayout, observation_layout
 from robotsim.streams import EpisodeStreams
 
 __all__ = [
@@ -233,6 +233,11 @@ class ReactiveController:
     follow_far: int = 70
     chase_speed: int = 20
     match_speed: int = 10
+    #: the columns it reads (``config``'s layout, looked up once: a lookup hashes the config)
+    layout: ObservationLayout = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self.layout = observation_layout(self.config)
 
     def reset(self, streams: EpisodeStreams) -> None:
         """Stateless."""
@@ -240,7 +245,7 @@ class ReactiveController:
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Vectorised reactive rule: avoidance first, then tracking, then cruising."""
         c = self.config
-        lay = observation_layout(c)
+        lay = self.layout
         speed = obs[:, lay.speed]
         far = c.no_obstacle + 100
         sonar = np.where(obs[:, lay.sonar] >= c.no_obstacle, far, obs[:, lay.sonar])

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robotsim.config import ACTION_NAMES, SimConfig, obs_names
+from robotsim.config import ACTION_NAMES, SimConfig
 from robotsim.controllers import BatchController, Controller, SingleFromBatch
 from robotsim.observation import ObservationLayout, observation_layout
 from robotsim.streams import EpisodeStreams
@@ -151,8 +151,8 @@ class _Robot:
 def _sonar(
     world: _Map,
     bot: _Robot,
-    normals: np.ndarray,
-    uni: np.ndarray,
+    normals: list[float],
+    uni: list[float],
     lay: ObservationLayout,
     config: SimConfig,
 ) -> list[int]:
@@ -161,14 +161,12 @@ def _sonar(
     ghost distance draws read)."""
     miss, ghost, ghost_d = uni[lay.sonar_miss], uni[lay.sonar_ghost], uni[lay.ghost_distance]
     reach = float(config.range_of_sensor)
-    near = world.near(bot.x, bot.y, reach)
+    x, y, h = bot.x, bot.y, bot.heading
+    near = world.near(x, y, reach)
     offsets, r = config.ray_offsets, config.rays_per_cell
     out = []
     for k in range(config.no_of_sensors):
-        d = min(
-            world.cast(bot.x, bot.y, bot.heading + offsets[k * r + j], reach, near)
-            for j in range(r)
-        )
+        d = min(world.cast(x, y, h + offsets[k * r + j], reach, near) for j in range(r))
         seen = d != _INF
         if seen and miss[k] >= config.sonar_miss_prob:
             noisy = d + config.sonar_noise_sd * normals[k]
@@ -181,7 +179,7 @@ def _sonar(
 
 
 def _objects(
-    bot: _Robot, obj: np.ndarray, normals: np.ndarray, miss: np.ndarray, config: SimConfig
+    bot: _Robot, obj: np.ndarray, normals: list[float], miss: list[float], config: SimConfig
 ) -> list[int]:
     """The object sensors' readings of the object at ``obj``: the one that sees it, unless
     it misses, reads the noisy distance."""
@@ -196,10 +194,12 @@ def _objects(
     return out
 
 
-def _observe(world: _Map, sc: Scenarios, t: int, bot: _Robot, config: SimConfig) -> tuple[int, ...]:
-    """The observation at step ``t``, in the layout's columns."""
-    lay = observation_layout(config)
-    nrm, uni = sc.normals[0, t], sc.uniforms[0, t]
+def _observe(
+    world: _Map, sc: Scenarios, t: int, bot: _Robot, lay: ObservationLayout, config: SimConfig
+) -> tuple[int, ...]:
+    """The observation at step ``t``, in the layout's columns (the noise draws as Python
+    floats: the same doubles, cheaper to read one by one)."""
+    nrm, uni = sc.normals[0, t].tolist(), sc.uniforms[0, t].tolist()
     reading = [0] * lay.n_obs
     reading[lay.sonar] = _sonar(world, bot, nrm[lay.sonar_normals], uni, lay, config)
     obj = sc.object_path[0, t]
@@ -269,7 +269,8 @@ def run_episode(
     sc = generate_scenarios([seed], cfg)
     single = _single(controller, seed, cfg)
     world = _Map(sc.occupancy[0], cfg)
-    names = obs_names(cfg)
+    lay = observation_layout(cfg)
+    names = lay.names
     start = (float(sc.robot_start[0, 0]), float(sc.robot_start[0, 1]))
     bot = _Robot(*start, float(sc.robot_heading[0]) % 360.0, cfg.initial_speed)
     failure, survived = Failure.NONE, cfg.max_step
@@ -277,7 +278,7 @@ def run_episode(
     observations: list[tuple[int, ...]] = []
     actions: list[tuple[int, int]] = []
     for t in range(cfg.max_step):
-        obs = _observe(world, sc, t, bot, cfg)
+        obs = _observe(world, sc, t, bot, lay, cfg)
         observations.append(obs)
         actions.append(_act(bot, single(dict(zip(names, obs, strict=True))), cfg))
         failure = _move(world, bot, tk, start)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -266,17 +266,7 @@ def render_gif(
             return [rline, oline, rdot, odot]
 
         anim = FuncAnimation(fig, frame, frames=range(end + 1), blit=False)
-        target = Path(path)
-        fd, tmp = tempfile.mkstemp(suffix=".gif", dir=target.parent or Path("."))
-        os.close(fd)
-        try:
-            anim.save(tmp, writer=PillowWriter(fps=fps))
-            _publish(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return target
+        return _write(Path(path), ".gif", lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps)))
     finally:
         plt.close(fig)
 
@@ -299,10 +289,16 @@ def _traj(results: EpisodeResults) -> Trajectories:
 
 
 def _save(fig: Any, target: Path, fmt: str) -> Path:
-    fd, tmp = tempfile.mkstemp(suffix="." + fmt, dir=target.parent or Path("."))
+    return _write(target, "." + fmt, lambda tmp: fig.savefig(tmp, format=fmt, bbox_inches="tight"))
+
+
+def _write(target: Path, suffix: str, write: Callable[[str], object]) -> Path:
+    """``write`` a temporary file beside ``target``, then move it into place (:func:`_publish`);
+    the temporary file is removed if anything fails."""
+    fd, tmp = tempfile.mkstemp(suffix=suffix, dir=target.parent or Path("."))
     os.close(fd)
     try:
-        fig.savefig(tmp, format=fmt, bbox_inches="tight")
+        write(tmp)
         _publish(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
