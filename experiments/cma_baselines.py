@@ -68,6 +68,7 @@ import numpy as np
 from robotsim.batch import run_episodes
 from robotsim.config import SimConfig
 from robotsim.controllers import BatchController, GroupedController, ReactiveController
+from robotsim.observation import observation_layout
 from robotsim.streams import EpisodeStreams
 from zeigler.coevolve import held_out_seeds
 from zeigler.heldout import wilson_interval
@@ -102,8 +103,7 @@ ACTION_THRESHOLD = 1.0 / 3.0
 def object_features(obs: np.ndarray, config: SimConfig) -> np.ndarray:
     """``(B, 6)``: the object sensors' seen flags (1.0 when ``o_s_i < NO_OBSTACLE``), then
     their distances / NO_OBSTACLE (1.0 when not seen)."""
-    ns, no = config.no_of_sensors, config.no_of_object_sensors
-    o = obs[:, 1 + ns : 1 + ns + no].astype(np.float64)
+    o = obs[:, observation_layout(config).objects].astype(np.float64)
     return np.concatenate([(o < config.no_obstacle).astype(np.float64), o / config.no_obstacle], 1)
 
 
@@ -116,16 +116,15 @@ def policy_inputs(obs: np.ndarray, prev: np.ndarray, config: SimConfig) -> np.nd
     Inputs so scaled lie in [-1, 1], the range where a tanh unit with weights near 1 is
     neither flat nor saturated.
     """
-    c = config
-    ns, no = c.no_of_sensors, c.no_of_object_sensors
+    c, at = config, observation_layout(config)
     b = obs.shape[0]
     return np.concatenate(
         [
-            obs[:, :1] / c.max_speed,
-            obs[:, 1 : 1 + ns] / c.no_obstacle,
+            obs[:, at.speed : at.speed + 1] / c.max_speed,
+            obs[:, at.sonar] / c.no_obstacle,
             object_features(obs, c),
-            obs[:, 1 + ns + no : 2 + ns + no] / c.max_angle_change,
-            obs[:, 2 + ns + no : 3 + ns + no] / c.max_step,
+            obs[:, at.last_turn : at.last_turn + 1] / c.max_angle_change,
+            obs[:, at.time : at.time + 1] / c.max_step,
             prev,
             np.ones((b, 1)),
         ],

@@ -33,6 +33,7 @@ import numpy as np
 from robotsim.batch import run_episodes
 from robotsim.config import SimConfig, obs_names
 from robotsim.controllers import ReactiveController
+from robotsim.observation import observation_layout
 from robotsim.tasks import Failure
 
 
@@ -60,13 +61,17 @@ def controller(files: list[str], baseline: str | None, sim: SimConfig) -> Any:
     return JointController(reps, obs_names(sim))
 
 
+#: The middle sonar cell's column.
+_FRONT = observation_layout(SimConfig()).names.index("asonar_4")
+
+
 def classify(tr: Any, i: int) -> str:
     """The class of lost episode ``i`` (see the module docstring)."""
     e = int(tr.end_step[i])
     robot, obj = tr.robot[i, e], tr.object[i, e]
     dist = float(np.hypot(*(obj - robot)))
     if dist > 150:
-        front = int(tr.obs[i, e, 4])  # asonar_4: obs columns are speed, asonar_1..7, ...
+        front = int(tr.obs[i, e, _FRONT])
         return "stopped against an obstacle" if tr.speed[i, e] == 0 and front <= 30 else "other"
     if dist >= 40:
         return "other"

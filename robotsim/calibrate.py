@@ -26,10 +26,11 @@ from robotsim.controllers import (
     ReactiveController,
     StopController,
 )
+from robotsim.tasks import TASKS
 
 __all__ = ["CONTROLLERS", "Cell", "calibration_table", "main", "to_markdown"]
 
-TASK_NAMES = ("avoid", "track", "combined")
+TASK_NAMES = tuple(TASKS)
 
 #: The baselines of the table, by name.
 CONTROLLERS: dict[str, Callable[[SimConfig], BatchController]] = {

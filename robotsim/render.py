@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +15,7 @@ import numpy as np
 
 from robotsim.batch import EpisodeResults, Trajectories
 from robotsim.config import SimConfig
+from robotsim.observation import observation_layout
 from robotsim.tasks import Failure
 
 __all__ = ["RenderError", "draw_episode", "render_episode", "render_gif"]
@@ -69,11 +70,13 @@ def _draw_fan(ax: Any, traj: Trajectories, i: int, t: int, config: SimConfig) ->
     x, y = traj.robot[i, t]
     h = traj.heading[i, t]
     obs = traj.obs[i, t]
-    if not (np.isfinite(x) and obs[0] >= 0):
+    layout = observation_layout(config)
+    if not (np.isfinite(x) and obs[layout.speed] >= 0):
         return
     half = 0.5 * config.viewing_angle
+    sonar, objects = obs[layout.sonar], obs[layout.objects]
     for k, off in enumerate(config.sonar_offsets):
-        r = int(obs[1 + k])
+        r = int(sonar[k])
         seen = r < config.no_obstacle
         ax.add_patch(
             Wedge(
@@ -89,7 +92,7 @@ def _draw_fan(ax: Any, traj: Trajectories, i: int, t: int, config: SimConfig) ->
         )
     ow = 0.5 * config.object_sensor_width
     for k, off in enumerate(config.object_offsets):
-        r = int(obs[1 + config.no_of_sensors + k])
+        r = int(objects[k])
         if r < config.no_obstacle:
             ax.add_patch(
                 Wedge((x, y), r, h + off - ow, h + off + ow, facecolor="tab:green", alpha=0.3)
@@ -263,17 +266,7 @@ def render_gif(
             return [rline, oline, rdot, odot]
 
         anim = FuncAnimation(fig, frame, frames=range(end + 1), blit=False)
-        target = Path(path)
-        fd, tmp = tempfile.mkstemp(suffix=".gif", dir=target.parent or Path("."))
-        os.close(fd)
-        try:
-            anim.save(tmp, writer=PillowWriter(fps=fps))
-            _publish(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return target
+        return _write(Path(path), ".gif", lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps)))
     finally:
         plt.close(fig)
 
@@ -296,10 +289,16 @@ def _traj(results: EpisodeResults) -> Trajectories:
 
 
 def _save(fig: Any, target: Path, fmt: str) -> Path:
-    fd, tmp = tempfile.mkstemp(suffix="." + fmt, dir=target.parent or Path("."))
+    return _write(target, "." + fmt, lambda tmp: fig.savefig(tmp, format=fmt, bbox_inches="tight"))
+
+
+def _write(target: Path, suffix: str, write: Callable[[str], object]) -> Path:
+    """``write`` a temporary file beside ``target``, then move it into place (:func:`_publish`);
+    the temporary file is removed if anything fails."""
+    fd, tmp = tempfile.mkstemp(suffix=suffix, dir=target.parent or Path("."))
     os.close(fd)
     try:
-        fig.savefig(tmp, format=fmt, bbox_inches="tight")
+        write(tmp)
         _publish(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
