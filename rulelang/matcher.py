@@ -297,20 +297,11 @@ class CompiledMatcher:
         if not self._cols:
             out[:] = self._order_list[0]
             return out
-        if self._dense and _use_jit():
+        tables = self.jit_tables()
+        if tables is not None:
             from rulelang import _jit
 
-            _jit.match_first_dense(
-                np.ascontiguousarray(x),
-                self._cols_arr,
-                self._vmin,
-                np.asarray(self._vmax_off, dtype=np.int64),
-                np.asarray(self._lut_off, dtype=np.int64),
-                self._lut,
-                self._rows,
-                self.order,
-                out,
-            )
+            _jit.match_first_dense(np.ascontiguousarray(x), *tables, out)
             return out
         g = self._row_index(x)
         # Block 1: word 0 alone, from a contiguous 1-D copy (the cheapest gather).
