@@ -686,26 +686,3 @@ def test_a_first_compilation_is_said_once() -> None:
     with compile_notice(again):
         assert twice(4) == 8  # compiled already
     assert again.getvalue() == ""
-
-
-def test_evolve_compiles_in_a_child_and_goes_on_if_it_fails(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """``prepare_kernels(isolated=True)`` runs the warm-up in a child process first (so a
-    first compilation's memory is not the run's); a failing child changes nothing."""
-    pytest.importorskip("numba")
-    import subprocess
-
-    from zeigler.cli import _kernels
-
-    calls: list[list[str]] = []
-
-    def failing(cmd: list[str], **kw: Any) -> subprocess.CompletedProcess[str]:
-        calls.append(cmd)
-        return subprocess.CompletedProcess(cmd, 1)
-
-    monkeypatch.setattr(_kernels.subprocess, "run", failing)
-    _kernels.prepare_kernels(isolated=True)
-    assert calls and calls[0][0] == sys.executable and "prepare_kernels" in calls[0][-1]
-    _kernels.prepare_kernels()
-    assert len(calls) == 1

@@ -14,7 +14,6 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import os
-import subprocess
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -57,21 +56,9 @@ def compile_notice(stream: IO[str] | None = None) -> Iterator[None]:
         yield
 
 
-def prepare_kernels(*, isolated: bool = False) -> None:
-    """Load (the first time: compile, saying so) every kernel an evaluation uses.
-
-    ``isolated``: first load them in a child process, so that a first compilation, and
-    the compiler's memory (about 0.2 GB, never given back), happen there; this process
-    then loads the cached kernels. It costs about a second and a half when the cache is
-    warm, which a long command (``evolve``) pays and a short one does not. Should the
-    child fail, this process compiles as it would have."""
+def prepare_kernels() -> None:
+    """Load (the first time: compile, saying so) every kernel an evaluation uses."""
     if not _jit_wanted():
         return
-    if isolated:
-        subprocess.run([sys.executable, "-c", _CHILD], check=False)
     with compile_notice():
         importlib.import_module("zeigler._preload")  # its import runs the warm-up, once
-
-
-#: The child of ``prepare_kernels(isolated=True)``: the same warm-up, with its notice.
-_CHILD = "from zeigler.cli._kernels import prepare_kernels; prepare_kernels()"

@@ -278,7 +278,7 @@ def run(args: argparse.Namespace) -> int:
         spec, out = _new_spec(args)
         r = Run.new(out, spec, workers=args.workers, scheduler=args.scheduler)
     with r:
-        prepare_kernels(isolated=True)  # a first compilation is said before the display
+        prepare_kernels()  # a first compilation is said before the display starts
         stop = _evolve(r, quiet=args.quiet)
     return _summary(r, stop)
 
