@@ -95,8 +95,9 @@ _DEG = math.pi / 180.0
 _TINY = 1e-300
 
 
-def _njit(fn: F) -> F:
-    """``numba.njit(cache=True)`` when numba is installed, else the function itself.
+def _njit(fn: F, **options: Any) -> F:
+    """``numba.njit(cache=True, **options)`` when numba is installed, else the function
+    itself.
 
     With no writable cache directory at all (numba raises at decoration), the kernels
     are compiled in each process instead.
@@ -104,9 +105,9 @@ def _njit(fn: F) -> F:
     if _numba is None:
         return fn
     try:
-        out: F = _numba.njit(cache=True)(fn)
+        out: F = _numba.njit(cache=True, **options)(fn)
     except RuntimeError:  # "cannot cache function ...: no locator available"
-        out = _numba.njit(fn)
+        out = _numba.njit(**options)(fn)
     return out
 
 
@@ -117,13 +118,7 @@ def _njit_inline(fn: F) -> F:
     own library), and passing a dozen array arguments costs more than the small
     per-ray and per-row helpers do; inlined, they cost nothing.
     """
-    if _numba is None:
-        return fn
-    try:
-        out: F = _numba.njit(cache=True, inline="always")(fn)
-    except RuntimeError:
-        out = _numba.njit(inline="always")(fn)
-    return out
+    return _njit(fn, inline="always")
 
 
 def kernels_enabled() -> bool:

@@ -38,14 +38,15 @@ _numba = _import_numba()
 AVAILABLE = _numba is not None
 
 
-def _njit(fn: F) -> F:
-    """``numba.njit(cache=True)`` when numba is installed, else the function itself."""
+def _njit(fn: F, **options: Any) -> F:
+    """``numba.njit(cache=True, **options)`` when numba is installed, else the function
+    itself."""
     if _numba is None:
         return fn
     try:
-        out: F = _numba.njit(cache=True)(fn)
+        out: F = _numba.njit(cache=True, **options)(fn)
     except RuntimeError:  # no writable cache directory: compile in each process
-        out = _numba.njit(fn)
+        out = _numba.njit(**options)(fn)
     return out
 
 
@@ -53,13 +54,7 @@ def _njit_inline(fn: F) -> F:
     """:func:`_njit` with the function inlined into its numba callers (``inline="always"``):
     the small per-episode helpers of the stacked kernels, whose many array arguments
     would otherwise cost a reference count each per call."""
-    if _numba is None:
-        return fn
-    try:
-        out: F = _numba.njit(cache=True, inline="always")(fn)
-    except RuntimeError:
-        out = _numba.njit(inline="always")(fn)
-    return out
+    return _njit(fn, inline="always")
 
 
 def kernels_enabled() -> bool:
