@@ -11,9 +11,8 @@ candidate is accepted, its runs on those problems become the pool's records
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -53,7 +52,11 @@ def records_of(
 def _compact(records: Sequence[Record]) -> list[Record]:
     """The records with their states as :func:`compact_states` keeps them: a pool holds
     its records for many generations, most other records live for one race."""
-    return [dataclasses.replace(r, states=compact_states(r.states)) for r in records]
+    out = []
+    for r in records:
+        states = compact_states(r.states)
+        out.append(r if states is r.states else replace(r, states=states))
+    return out
 
 
 class ProblemPool:
