@@ -31,34 +31,19 @@ from typing import Any
 import numpy as np
 
 from robotsim.batch import run_episodes
-from robotsim.config import SimConfig, obs_names
-from robotsim.controllers import ReactiveController
+from robotsim.config import SimConfig
 from robotsim.observation import observation_layout
 from robotsim.tasks import Failure
 
 
 def controller(files: list[str], baseline: str | None, sim: SimConfig) -> Any:
-    """The controller ``zeigler run FILES --task combined`` (or ``--baseline``) uses."""
-    if baseline == "reactive":
-        return ReactiveController(sim)
-    from zeigler.coevolve import JointController
-    from zeigler.controller import RuleController
-    from zeigler.heldout import load_rule_files, merge_fitness
-    from zeigler.merge import Representative
+    """The controller ``zeigler run FILES --task combined`` (or ``--baseline``) uses
+    (``zeigler.heldout.controller_for``, the files merged with merge seed 1)."""
+    from zeigler.heldout import controller_for, load_rule_files
     from zeigler.robot_schema import robot_schema
-    from zeigler.robot_task import default_engine_config
 
-    schema = robot_schema(sim)
-    loaded = load_rule_files(files, schema)
-    if len(loaded) == 1:
-        rs = loaded[0][1]
-        return RuleController(rs.rules, rs.rules, schema, default_engine_config("combined", sim))
-    fitness = merge_fitness([rs for _, rs in loaded], sim, 1)
-    reps = [
-        Representative.from_rule_set(rs.header.species or name, rs, fit)
-        for (name, rs), fit in zip(loaded, fitness, strict=True)
-    ]
-    return JointController(reps, obs_names(sim))
+    loaded = load_rule_files(files, robot_schema(sim)) if files else []
+    return controller_for(loaded, baseline, "combined", sim, 1)[0]
 
 
 #: The middle sonar cell's column.
