@@ -49,7 +49,7 @@ WEAK_PAIRS = tuple(
     (f"bench/weak_seeds/avoid_{x}.rule", f"bench/weak_seeds/track_{x}.rule") for x in "abc"
 )
 BUDGETS = (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000, 20_000_000)
-CMA = ROOT / "bench" / "results" / "cma_baselines.json"
+CMA = ROOT / "experiments" / "results" / "cma_baselines.json"
 #: the page's picture, beside it
 BUDGETS_PNG = "results/budgets.png"
 QUICK = ("--generations", "2", "--problems", "20", "--retest", "20", "--episodes", "100")

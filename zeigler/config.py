@@ -70,6 +70,8 @@ class RacingConfig:
         tabu_generations: a finalist that was not accepted is not proposed again for
             this many generations while the incumbent stays (a retry would test it
             again on mostly the same problems).
+        repairs: raced insertions narrowed toward the problems they helped
+            (:mod:`zeigler.repair`) that race in the next generation; 0: none.
     """
 
     screen_problems: int = 1000
@@ -87,6 +89,7 @@ class RacingConfig:
     penalty: float | None = None
     max_rules: int = 256
     tabu_generations: int = 10
+    repairs: int = 3
 
     def __post_init__(self) -> None:
         for name in ("screen_problems", "confirm_problems", "proposals", "episodes"):
@@ -95,7 +98,7 @@ class RacingConfig:
             _check_int(name, getattr(self, name), 1)
         if self.entrants is not None:
             _check_int("entrants", self.entrants, 1)
-        for name in ("fresh_problems", "min_changed", "tabu_generations"):
+        for name in ("fresh_problems", "min_changed", "tabu_generations", "repairs"):
             _check_int(name, getattr(self, name), 0)
         check_accept_z("accept_z", self.accept_z)
         p = self.penalty

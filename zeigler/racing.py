@@ -58,6 +58,7 @@ from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json, 
 from zeigler.operators import rule_key
 from zeigler.pools import ProblemPool, Record, records_of
 from zeigler.proposals import Proposal, ProposalContext, operator_counts, propose
+from zeigler.repair import validated_repair
 from zeigler.report import GenerationReport
 from zeigler.rundir import canonical
 from zeigler.task import EvalRequest, Evaluation, Task
@@ -132,6 +133,7 @@ class _Generation:
     episodes: int = 0
     steps: int = 0
     fresh: list[Record] = field(default_factory=list)
+    raced: list[_Candidate] = field(default_factory=list)  # every entrant, halved or not
     accepted: _Candidate | None = None
     best_z: float | None = None
     best_gain: float | None = None
@@ -194,6 +196,7 @@ class Racer:
         self.confirm = ProblemPool()
         self._next_problem = 0
         self._offers: list[tuple[tuple[Rule, ...], str]] = []
+        self._repairs: list[tuple[int, Rule]] = []  # (insert before, rule) for the next race
         self._tabu: dict[str, int] = {}  # rejected edit -> the generation it was rejected
         self._restore_problems: tuple[list[int], list[int]] | None = None
         self._open: _Generation | None = None
@@ -412,7 +415,18 @@ class Racer:
         )
         props = propose(ctx, self.rng, rc.proposals)
         offers, self._offers = self._offers, []
-        props = [Proposal(Rebase(rules, label), label) for rules, label in offers] + props
+        repairs, self._repairs = self._repairs, []
+        have = {rule_key(r) for r in self._rules}
+        n_rules = len(self._rules)
+        props = (
+            [Proposal(Rebase(rules, label), label) for rules, label in offers]
+            + [
+                Proposal(Insert(min(at, n_rules), rule), "repair")
+                for at, rule in repairs
+                if rule_key(rule) not in have and n_rules < rc.max_rules
+            ]
+            + props
+        )
         gen.proposals = len(props)
         gen.kinds = operator_counts(props)
         n = len(pool)
@@ -432,8 +446,8 @@ class Racer:
                 continue
             nf = int(failed[where].sum())
             score = nf - penalty * (where.size - nf)
-            if isinstance(p.edit, Rebase):
-                score = math.inf  # offered sets always race
+            if isinstance(p.edit, Rebase) or p.kind == "repair":
+                score = math.inf  # offered sets and repairs always race
             order = where[np.argsort(rank[where], kind="stable")]
             scored.append((score, k, _Candidate(p, order)))
         scored.sort(key=lambda t: (-t[0], t[1]))
@@ -442,6 +456,7 @@ class Racer:
         if rc.entrants is not None and n and pool.success.mean() >= 0.5:
             k = min(k, rc.entrants)  # gains are rare and small: a few, each run thoroughly
         gen.alive = ranked_c[:k]
+        gen.raced = list(gen.alive)
         for c in gen.alive:
             c.rules = apply_edit(self._rules, c.proposal.edit)
         gen.entered = len(gen.alive)
@@ -494,6 +509,7 @@ class Racer:
             gen.stage += 1
             return
         # the survivors run on the rest of their changed problems only if confirmed
+        self._repairs = self._repaired(gen)
         gen.finalists = [c for c in gen.alive[: rc.finalists] if c.estimate(n) > 0]
         gen.best_gain = gen.alive[0].estimate(n) if gen.alive else None
         if not gen.finalists:
@@ -507,6 +523,36 @@ class Racer:
             c.halves = (c.confirm[half[c.confirm]], c.confirm[~half[c.confirm]])
         gen.half = 0
         gen.phase = "confirm"
+
+    def _repaired(self, gen: _Generation) -> list[tuple[int, Rule]]:
+        """Repairs for the next race (:mod:`zeigler.repair`): each raced insertion that
+        helped somewhere, its rule narrowed toward the problems it helped, where that
+        predicts more gain on the screening pool than the candidate had; the best
+        ``RacingConfig.repairs``."""
+        rc = self.config.racing
+        if rc.repairs == 0:
+            return []
+        pool, schema = self.screen, self.task.schema
+        out: list[tuple[float, int, int, Rule]] = []
+        for k, c in enumerate(gen.raced):
+            edit = c.proposal.edit
+            if not isinstance(edit, Insert) or not c.runs:
+                continue
+            pos = np.array(sorted(c.runs), dtype=np.int64)
+            gains = np.array([c.runs[int(p)].credit for p in pos]) - pool.credit[pos]
+            if not (gains > 0).any():
+                continue
+            changed = np.flatnonzero(pool.table.changed(edit))
+            probs, first = np.unique(pool.problem_of_state[changed], return_index=True)
+            at = dict(zip(probs.tolist(), changed[first].tolist(), strict=True))
+            states = np.stack([pool.state(at[int(p)]) for p in pos]).astype(np.int64)
+            fold = np.array([pool.problems[int(p)] % 2 == 0 for p in pos])
+            fix = validated_repair(edit.rule, schema, self._sensors(), states, gains, fold)
+            if fix is None or fix.predicted <= max(c.gain, 0.0) or fix.kept < rc.min_changed:
+                continue
+            out.append((fix.predicted, k, edit.index, fix.rule))
+        out.sort(key=lambda t: (-t[0], t[1]))
+        return [(at_, rule) for _, _, at_, rule in out[: rc.repairs]]
 
     def _confirmed(self, gen: _Generation, evs: Sequence[Evaluation]) -> None:
         """A confirmation half is in. After the first, a finalist goes on only if its
@@ -707,6 +753,7 @@ class Racer:
                 {"label": label, "rules": [rule_to_json(r) for r in rules]}
                 for rules, label in self._offers
             ],
+            "repairs": [{"at": at, "rule": rule_to_json(r)} for at, r in self._repairs],
             "tabu": [[k, g] for k, g in sorted(self._tabu.items())],
             "steps": self.steps,
         }
@@ -742,6 +789,9 @@ class Racer:
             self._next_problem = int(d["next_problem"])
             self._offers = [
                 (tuple(rule_from_json(x) for x in o["rules"]), str(o["label"])) for o in d["offers"]
+            ]
+            self._repairs = [
+                (int(x["at"]), rule_from_json(x["rule"])) for x in d.get("repairs", [])
             ]
             self._tabu = {str(k): int(g) for k, g in d["tabu"]}
             self.steps = int(d["steps"])

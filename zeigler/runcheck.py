@@ -605,12 +605,12 @@ def _check_racer_state(state: dict[str, Any], ctx: StateContext) -> None:
     """The saved state of :class:`zeigler.racing.Racer` (``Racer.state_dict``): besides the
     common fields, its incumbent (rules and their master ids), its pools (problem
     numbers below ``next_problem``, within the pools' sizes), the offered rule sets, the
-    rejected edits and the robot-steps so far."""
+    repairs waiting for the next race, the rejected edits and the robot-steps so far."""
     from zeigler.config import ZeiglerConfig
 
     w, p = ctx.where, ctx.path
     keys = (*_COMMON, "rules", "rule_ids", "screen", "confirm", "next_problem", "offers")
-    d = _obj(state, w, p, (*keys, "tabu", "steps"))
+    d = _obj(state, w, p, (*keys, "tabu", "steps"), ("repairs",))
     gen, next_id, rules = _common_state(d, ctx)
     rc = ZeiglerConfig.from_json(d["config"]).racing
     incumbent = [
@@ -637,6 +637,10 @@ def _check_racer_state(state: dict[str, Any], ctx: StateContext) -> None:
         _str(o["label"], w, f"{p}.offers[{k}].label")
         for j, r in enumerate(_list(o["rules"], w, f"{p}.offers[{k}].rules", MAX_POPULATION)):
             rules.append(_rule(r, w, f"{p}.offers[{k}].rules[{j}]"))
+    for k, o in enumerate(_list(d.get("repairs", []), w, f"{p}.repairs", 64)):
+        o = _obj(o, w, f"{p}.repairs[{k}]", ("at", "rule"))
+        _int(o["at"], w, f"{p}.repairs[{k}].at", 0, rc.max_rules)
+        rules.append(_rule(o["rule"], w, f"{p}.repairs[{k}].rule"))
     for k, t in enumerate(_list(d["tabu"], w, f"{p}.tabu")):
         t = _list(t, w, f"{p}.tabu[{k}]", 2)
         if len(t) != 2 or not isinstance(t[0], str) or not _HEX.match(t[0]):

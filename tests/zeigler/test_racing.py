@@ -140,3 +140,28 @@ def test_an_offered_set_races_and_joins_the_spares() -> None:
     rep = z.step()
     assert rep.accepted and z.rules == good
     assert rep.race is not None and rep.race["operator"] == "merge"
+
+
+def test_repairs_race_in_the_next_generation_and_survive_a_resume() -> None:
+    """A raced insertion that helped somewhere comes back narrowed (zeigler.repair) and
+    races next generation; the waiting repairs are part of the saved state."""
+    z = _racer(11)
+    raced = saved = 0
+    for g in range(8):
+        rep = z.step()
+        assert rep.race is not None
+        raced += rep.race["operators"].get("repair", 0)
+        if z.state_dict()["repairs"] and not saved:
+            saved = g + 1
+            back = Racer.from_state_dict(z.state_dict(), PursuitTask())
+    assert raced > 0 and saved
+    straight = _racer(11)
+    for _ in range(saved + 2):
+        straight.step()
+    for _ in range(2):
+        back.step()
+    assert back.state_dict() == straight.state_dict()
+    off = _racer(11, dataclasses.replace(CONFIG, racing=dataclasses.replace(SMALL, repairs=0)))
+    for _ in range(4):
+        rep = off.step()
+        assert rep.race is not None and "repair" not in rep.race["operators"]
