@@ -68,6 +68,7 @@ class ProblemPool:
         self._sync()
 
     def _sync(self, *, keep_index: bool = False) -> None:
+        self._problems = tuple(r.problem for r in self._records)
         self.credit = np.array([r.credit for r in self._records], dtype=np.float64)
         self.success = np.array([r.success for r in self._records], dtype=bool)
         if not keep_index:
@@ -99,7 +100,7 @@ class ProblemPool:
 
     @property
     def problems(self) -> tuple[int, ...]:
-        return tuple(r.problem for r in self._records)
+        return self._problems
 
     @property
     def seeds(self) -> tuple[np.random.SeedSequence, ...]:

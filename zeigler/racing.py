@@ -533,6 +533,7 @@ class Racer:
         if rc.repairs == 0:
             return []
         pool, schema = self.screen, self.task.schema
+        numbers = np.asarray(pool.problems, dtype=np.int64)
         out: list[tuple[float, int, int, Rule]] = []
         for k, c in enumerate(gen.raced):
             edit = c.proposal.edit
@@ -546,7 +547,7 @@ class Racer:
             probs, first = np.unique(pool.problem_of_state[changed], return_index=True)
             at = dict(zip(probs.tolist(), changed[first].tolist(), strict=True))
             states = np.stack([pool.state(at[int(p)]) for p in pos]).astype(np.int64)
-            fold = np.array([pool.problems[int(p)] % 2 == 0 for p in pos])
+            fold = numbers[pos] % 2 == 0
             fix = validated_repair(edit.rule, schema, self._sensors(), states, gains, fold)
             if fix is None or fix.predicted <= max(c.gain, 0.0) or fix.kept < rc.min_changed:
                 continue
