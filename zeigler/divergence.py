@@ -35,6 +35,7 @@ __all__ = [
     "DecisionTable",
     "compact_states",
     "effective_action",
+    "match_columns",
     "reference_changed",
 ]
 
@@ -56,6 +57,22 @@ def compact_states(states: np.ndarray) -> np.ndarray:
     if int(states.min()) >= _INT16_MIN and int(states.max()) <= _INT16_MAX:
         return states.astype(np.int16)
     return states
+
+
+def match_columns(
+    rule: Rule, columns: Sequence[np.ndarray], col: Mapping[str, int], n: int
+) -> np.ndarray:
+    """(n,) bool: the states ``rule`` matches, given as one array of readings per sensor
+    (``columns[col[name]]``); a sensor the states do not have never matches."""
+    m = np.ones(n, dtype=bool)
+    for c in rule.conditions:
+        k = col.get(c.sensor)
+        if k is None:
+            m[:] = False
+            return m
+        v = columns[k]
+        m &= (v >= c.lo) & (v <= c.hi)
+    return m
 
 
 def effective_action(rule: Rule, action_names: Sequence[str]) -> tuple[int, ...] | None:
@@ -135,17 +152,13 @@ class DecisionTable:
         """The ``k``-th state's readings, in the schema's sensor order."""
         return np.array([int(c[k]) for c in self._cols], dtype=np.int64)
 
+    def states(self, ks: np.ndarray) -> np.ndarray:
+        """``(len(ks), n_sensors)`` the readings of the states ``ks``."""
+        return np.stack([c[ks] for c in self._cols], axis=1).astype(np.int64)
+
     def match(self, rule: Rule) -> np.ndarray:
         """(S,) bool: the states ``rule`` matches."""
-        m = np.ones(self.n_states, dtype=bool)
-        for c in rule.conditions:
-            k = self._col.get(c.sensor)
-            if k is None:
-                m[:] = False  # a sensor the states do not have: never matches
-                return m
-            v = self._cols[k]
-            m &= (v >= c.lo) & (v <= c.hi)
-        return m
+        return match_columns(rule, self._cols, self._col, self.n_states)
 
     def _first_two(self) -> tuple[np.ndarray, np.ndarray]:
         """Per state, the first and the second matching rule position (-1: none)."""

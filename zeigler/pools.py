@@ -161,6 +161,13 @@ class ProblemPool:
         hit[self.problem_of_state[changed]] = True
         return np.flatnonzero(hit)
 
+    def first_changed(self, edit: Edit) -> tuple[np.ndarray, np.ndarray]:
+        """The problems where ``edit`` changes some decision (positions, ascending, as
+        :meth:`diverging`) and the readings of the first state it changes in each."""
+        changed = np.flatnonzero(self.table.changed(edit))
+        positions, first = np.unique(self.problem_of_state[changed], return_index=True)
+        return positions.astype(np.int64), self.table.states(changed[first])
+
     def firings(self, n_rules: int, problems: np.ndarray | None = None) -> np.ndarray:
         """(P, n_rules) how often each rule decided on each problem (f_ip, docs/design.md §5)."""
         t = self.table

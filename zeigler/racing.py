@@ -532,7 +532,7 @@ class Racer:
         rc = self.config.racing
         if rc.repairs == 0:
             return []
-        pool, schema = self.screen, self.task.schema
+        pool, schema, sensors = self.screen, self.task.schema, self._sensors()
         numbers = np.asarray(pool.problems, dtype=np.int64)
         out: list[tuple[float, int, int, Rule]] = []
         for k, c in enumerate(gen.raced):
@@ -543,12 +543,10 @@ class Racer:
             gains = np.array([c.runs[int(p)].credit for p in pos]) - pool.credit[pos]
             if not (gains > 0).any():
                 continue
-            changed = np.flatnonzero(pool.table.changed(edit))
-            probs, first = np.unique(pool.problem_of_state[changed], return_index=True)
-            at = dict(zip(probs.tolist(), changed[first].tolist(), strict=True))
-            states = np.stack([pool.state(at[int(p)]) for p in pos]).astype(np.int64)
+            where, firsts = pool.first_changed(edit)
+            states = firsts[np.searchsorted(where, pos)]  # every run problem is a changed one
             fold = numbers[pos] % 2 == 0
-            fix = validated_repair(edit.rule, schema, self._sensors(), states, gains, fold)
+            fix = validated_repair(edit.rule, schema, sensors, states, gains, fold)
             if fix is None or fix.predicted <= max(c.gain, 0.0) or fix.kept < rc.min_changed:
                 continue
             out.append((fix.predicted, k, edit.index, fix.rule))

@@ -29,6 +29,7 @@ __all__ = [
     "hold_memory",
     "include_state",
     "narrow",
+    "sensor_values",
     "shift_bound",
     "state_rule",
     "swap_sensor",
@@ -39,7 +40,8 @@ __all__ = [
 MAX_SHIFT = 3
 
 
-def _values(schema: Schema, sensor: str) -> tuple[int, ...]:
+def sensor_values(schema: Schema, sensor: str) -> tuple[int, ...]:
+    """The grid of ``sensor``'s readings in ``schema`` (a bound of a condition is one)."""
     var = schema.sensor(sensor)
     if var is None:
         raise ValueError(f"sensor {sensor!r} is not in the schema")
@@ -70,7 +72,7 @@ def _moved(
         return None
     options: list[tuple[int, Condition]] = []
     for k, c in enumerate(rule.conditions):
-        vals = _values(schema, c.sensor)
+        vals = sensor_values(schema, c.sensor)
         lo, hi = _grid_index(vals, c.lo), _grid_index(vals, c.hi)
         for d in directions:
             step = int(rng.integers(1, MAX_SHIFT + 1))
@@ -137,7 +139,7 @@ def add_condition(
     if not free:
         return None
     s = free[int(rng.integers(len(free)))]
-    lo, hi = _interval_around(_values(schema, s), state[s], rng, max_span)
+    lo, hi = _interval_around(sensor_values(schema, s), state[s], rng, max_span)
     return Rule((*rule.conditions, Condition(s, lo, hi)), rule.actions, rule.strength)
 
 
@@ -150,7 +152,7 @@ def exclude_state(rule: Rule, schema: Schema, state: Mapping[str, int]) -> Rule 
         v = state.get(c.sensor)
         if v is None or not c.lo <= v <= c.hi:
             return None
-        vals = _values(schema, c.sensor)
+        vals = sensor_values(schema, c.sensor)
         lo, hi = _grid_index(vals, c.lo), _grid_index(vals, c.hi)
         i = _grid_index(vals, v)
         for new_lo, new_hi in ((i + 1, hi), (lo, i - 1)):
@@ -172,7 +174,7 @@ def include_state(rule: Rule, schema: Schema, state: Mapping[str, int]) -> Rule 
         v = state.get(c.sensor)
         if v is None:
             return None
-        vals = _values(schema, c.sensor)
+        vals = sensor_values(schema, c.sensor)
         g = vals[_grid_index(vals, v)]
         lo, hi = min(c.lo, g), max(c.hi, g)
         changed |= (lo, hi) != (c.lo, c.hi)
@@ -224,9 +226,9 @@ def swap_sensor(
     next sonar cell), same interval."""
     options = []
     for k, c in enumerate(rule.conditions):
-        dom = _values(schema, c.sensor)
+        dom = sensor_values(schema, c.sensor)
         for s in sensors:
-            if s != c.sensor and rule.condition_for(s) is None and _values(schema, s) == dom:
+            if s != c.sensor and rule.condition_for(s) is None and sensor_values(schema, s) == dom:
                 options.append((k, Condition(s, c.lo, c.hi)))
     if not options:
         return None
@@ -251,7 +253,8 @@ def state_rule(
     k = int(rng.integers(1, min(max_conditions, len(usable)) + 1))
     chosen = [usable[int(j)] for j in rng.choice(len(usable), size=k, replace=False)]
     conds = tuple(
-        Condition(s, *_interval_around(_values(schema, s), state[s], rng, max_span)) for s in chosen
+        Condition(s, *_interval_around(sensor_values(schema, s), state[s], rng, max_span))
+        for s in chosen
     )
     actions = _all_actions(schema)
     return Rule(conds, (_compact(actions[int(rng.integers(len(actions)))]),), 0.0)

@@ -21,6 +21,8 @@ import numpy as np
 
 from rulelang.ast import Condition, Rule
 from rulelang.schema import Schema
+from zeigler.divergence import match_columns
+from zeigler.refine import sensor_values
 
 __all__ = ["Repair", "best_interval", "narrow_to_gain", "validated_repair"]
 
@@ -53,26 +55,16 @@ def best_interval(bins: np.ndarray) -> tuple[int, int, float]:
     return ia, ib, float(total[ia, ib])
 
 
-def _grid(schema: Schema, sensor: str) -> np.ndarray:
-    var = schema.sensor(sensor)
-    if var is None:
-        raise ValueError(f"sensor {sensor!r} is not in the schema")
-    return np.asarray(var.domain.values, dtype=np.int64)
-
-
 def _matches(rule: Rule, states: np.ndarray, col: dict[str, int]) -> np.ndarray:
-    keep = np.ones(states.shape[0], dtype=bool)
-    for c in rule.conditions:
-        v = states[:, col[c.sensor]]
-        keep &= (v >= c.lo) & (v <= c.hi)
-    return keep
+    return match_columns(rule, list(states.T), col, states.shape[0])
 
 
 def _with(rule: Rule, cond: Condition) -> Rule:
-    conds = [c for c in rule.conditions if c.sensor != cond.sensor]
-    at = next((k for k, c in enumerate(rule.conditions) if c.sensor == cond.sensor), len(conds))
-    conds.insert(at, cond)
-    return Rule(tuple(conds), rule.actions, rule.strength)
+    """``rule`` with ``cond`` in place of its condition on that sensor, or added."""
+    conds = tuple(cond if c.sensor == cond.sensor else c for c in rule.conditions)
+    if rule.condition_for(cond.sensor) is None:
+        conds += (cond,)
+    return Rule(conds, rule.actions, rule.strength)
 
 
 def narrow_to_gain(
@@ -108,7 +100,7 @@ def narrow_to_gain(
         best: tuple[float, Condition] | None = None
         w = gains[keep]
         for s in readable:
-            grid = _grid(schema, s)
+            grid = np.asarray(sensor_values(schema, s), dtype=np.int64)
             c = cur.condition_for(s)
             lo = 0 if c is None else int(np.searchsorted(grid, c.lo))
             hi = grid.size - 1 if c is None else int(np.searchsorted(grid, c.hi, side="right")) - 1
