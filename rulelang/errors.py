@@ -9,7 +9,10 @@ and what was expected, and show themselves in one consistent form.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, Self
+
+if TYPE_CHECKING:
+    from rulelang.ast import Span
 
 __all__ = [
     "SHOWN_NAME",
@@ -83,6 +86,43 @@ class SourceError(ZeiglerError):
         self.caret = column if caret is None else caret
         self.expected = tuple(expected)
         self.hint = hint
+
+    @classmethod
+    def at_excerpt(
+        cls,
+        message: str,
+        shown: tuple[str, int] | None,
+        *,
+        file: str,
+        line: int,
+        column: int,
+        expected: Sequence[str] = (),
+        hint: str | None = None,
+    ) -> Self:
+        """The error at ``line``:``column`` shown with ``shown``, that line's excerpt and the
+        caret's column in it (:func:`excerpt`; None: the text has no such line)."""
+        return cls(
+            message,
+            file=file,
+            line=line,
+            column=column,
+            source_line=shown[0] if shown else None,
+            caret=shown[1] if shown else None,
+            expected=expected,
+            hint=hint,
+        )
+
+    @classmethod
+    def at_span(cls, message: str, span: Span | None, *, hint: str | None = None) -> Self:
+        """The error at the start of ``span``; with none (a rule built in code), at
+        ``<rules>:0:0``."""
+        return cls(
+            message,
+            file=span.file if span else "<rules>",
+            line=span.line if span else 0,
+            column=span.column if span else 0,
+            hint=hint,
+        )
 
     def __reduce__(self) -> tuple[object, ...]:
         # Keyword-only arguments: rebuild through a helper so the error crosses process boundaries.

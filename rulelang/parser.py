@@ -262,15 +262,8 @@ def _at_next_rule(
     """``e``, an end of file where the next rule begins (offset ``at``), moved there."""
     line = lines.line_of(at)
     col = at - (text.rfind("\n", 0, at) + 1) + 1
-    shown = lines.excerpt(line, col)
-    return RuleSyntaxError(
-        message,
-        file=e.file,
-        line=line,
-        column=col,
-        source_line=shown[0] if shown else None,
-        caret=shown[1] if shown else None,
-        expected=e.expected,
+    return RuleSyntaxError.at_excerpt(
+        message, lines.excerpt(line, col), file=e.file, line=line, column=col, expected=e.expected
     )
 
 

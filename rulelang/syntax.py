@@ -179,14 +179,12 @@ def _error(
     hint: str | None = None,
     cls: type[RuleSyntaxError] = RuleSyntaxError,
 ) -> RuleSyntaxError:
-    shown = line_excerpt(lines, line, column)
-    return cls(
+    return cls.at_excerpt(
         message,
+        line_excerpt(lines, line, column),
         file=file,
         line=line,
         column=column,
-        source_line=shown[0] if shown else None,
-        caret=shown[1] if shown else None,
         expected=expected,
         hint=hint,
     )

@@ -540,13 +540,7 @@ def from_table(
 
 
 def _not_a_row(rule: Rule, index: int, why: str) -> RuleSemanticError:
-    where = rule.span
-    return RuleSemanticError(
-        f"rule {index + 1} cannot be a table row: {why}",
-        file=where.file if where else "<rules>",
-        line=where.line if where else 0,
-        column=where.column if where else 0,
-    )
+    return RuleSemanticError.at_span(f"rule {index + 1} cannot be a table row: {why}", rule.span)
 
 
 def sensor_cell(condition: Condition | None) -> str:

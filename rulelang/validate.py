@@ -202,14 +202,12 @@ class _Reporter:
             if log is not None and not log.wants(line, column):
                 log.count()
                 return
-            shown = src.excerpt(line, column)
-            err = RuleSemanticError(
+            err = RuleSemanticError.at_excerpt(
                 message,
+                src.excerpt(line, column),
                 file=src.file,
                 line=line,
                 column=column,
-                source_line=shown[0] if shown else None,
-                caret=shown[1] if shown else None,
                 hint=hint() if callable(hint) else hint,
             )
         else:
@@ -240,48 +238,60 @@ def _rule_located(rule: Rule, src_rule: RulePos | None) -> Located | None:
     return None
 
 
+def _sensor_problems(d: SensorDecl, name: str) -> list[tuple[str, str | None]]:
+    """What is wrong with a ``sensor`` declaration: (message, hint) pairs."""
+    out: list[tuple[str, str | None]] = []
+    if d.lo > d.hi:
+        out.append((f"sensor {name}: empty range {d.lo}..{d.hi} (low end above high end)", None))
+    if d.step <= 0:
+        out.append((f"sensor {name}: step must be positive, not {d.step}", None))
+    elif d.lo <= d.hi and (d.hi - d.lo) // d.step + 1 > MAX_DOMAIN_VALUES:
+        out.append(
+            (
+                f"sensor {name}: {(d.hi - d.lo) // d.step + 1} values "
+                f"({d.lo}..{d.hi} step {d.step}); a sensor has at most {MAX_DOMAIN_VALUES}",
+                "use a coarser step",
+            )
+        )
+    return out
+
+
+def _action_problems(a: ActionDecl, name: str) -> list[tuple[str, str | None]]:
+    """What is wrong with an ``action`` declaration: (message, hint) pairs."""
+    if not a.values:
+        return [(f"action {name}: no values given", None)]
+    if len(a.values) > MAX_ACTION_VALUES:
+        return [(f"action {name}: more than {MAX_ACTION_VALUES} values", None)]
+    if len(set(a.values)) != len(a.values):
+        return [(f"action {name}: a value is listed twice", None)]
+    return []
+
+
 def _check_declarations(rule_set: RuleSet, rep: _Reporter) -> bool:
     """Report bad ``sensor``/``action`` declarations; True when they are usable."""
     ok = True
     src = rep.source
     seen: set[str] = set()
-    for i, d in enumerate(rule_set.sensors):
-        at = src.sensors[i] if src is not None and i < len(src.sensors) else None
-        name = clip(d.name)
-        if d.name in seen:
-            rep.add(at, f"{name} is declared twice")
-            ok = False
-        seen.add(d.name)
-        if d.lo > d.hi:
-            rep.add(at, f"sensor {name}: empty range {d.lo}..{d.hi} (low end above high end)")
-            ok = False
-        if d.step <= 0:
-            rep.add(at, f"sensor {name}: step must be positive, not {d.step}")
-            ok = False
-        elif d.lo <= d.hi and (d.hi - d.lo) // d.step + 1 > MAX_DOMAIN_VALUES:
-            rep.add(
-                at,
-                f"sensor {name}: {(d.hi - d.lo) // d.step + 1} values "
-                f"({d.lo}..{d.hi} step {d.step}); a sensor has at most {MAX_DOMAIN_VALUES}",
-                hint="use a coarser step",
+    kinds: tuple[tuple[Sequence[SensorDecl | ActionDecl], Sequence[Located]], ...] = (
+        (rule_set.sensors, src.sensors if src is not None else ()),
+        (rule_set.actions, src.actions if src is not None else ()),
+    )
+    for decls, places in kinds:
+        for i, d in enumerate(decls):
+            at = places[i] if i < len(places) else None
+            name = clip(d.name)
+            if d.name in seen:
+                rep.add(at, f"{name} is declared twice")
+                ok = False
+            seen.add(d.name)
+            problems = (
+                _sensor_problems(d, name)
+                if isinstance(d, SensorDecl)
+                else _action_problems(d, name)
             )
-            ok = False
-    for i, a in enumerate(rule_set.actions):
-        at = src.actions[i] if src is not None and i < len(src.actions) else None
-        name = clip(a.name)
-        if a.name in seen:
-            rep.add(at, f"{name} is declared twice")
-            ok = False
-        seen.add(a.name)
-        if not a.values:
-            rep.add(at, f"action {name}: no values given")
-            ok = False
-        elif len(a.values) > MAX_ACTION_VALUES:
-            rep.add(at, f"action {name}: more than {MAX_ACTION_VALUES} values")
-            ok = False
-        elif len(set(a.values)) != len(a.values):
-            rep.add(at, f"action {name}: a value is listed twice")
-            ok = False
+            for message, hint in problems:
+                rep.add(at, message, hint=hint)
+                ok = False
     return ok
 
 
@@ -521,12 +531,9 @@ def schema_for(rule_set: RuleSet, schema: Schema) -> Schema:
     decls: list[SensorDecl | ActionDecl] = [*rule_set.sensors, *rule_set.actions]
     for d in decls:
         if d.name in kept:
-            span = d.span
-            raise RuleSemanticError(
+            raise RuleSemanticError.at_span(
                 f"{d.name} is already {kind} of the schema, which this file does not redeclare",
-                file=span.file if span else "<rules>",
-                line=span.line if span else 0,
-                column=span.column if span else 0,
+                d.span,
                 hint="declare both the sensors and the actions, or rename it",
             )
     try:
