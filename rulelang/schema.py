@@ -89,6 +89,14 @@ class Variable:
     domain: Domain
 
 
+def _named(variables: Sequence[Variable], name: str) -> Variable | None:
+    """The variable called ``name``, or None."""
+    for v in variables:
+        if v.name == name:
+            return v
+    return None
+
+
 @dataclass(frozen=True, slots=True)
 class Schema:
     """Sensors (left-hand side) and control variables (right-hand side) with their domains.
@@ -124,18 +132,10 @@ class Schema:
         return self.aliases.get(name, name)
 
     def sensor(self, name: str) -> Variable | None:
-        name = self.canonical(name)
-        for v in self.sensors:
-            if v.name == name:
-                return v
-        return None
+        return _named(self.sensors, self.canonical(name))
 
     def action(self, name: str) -> Variable | None:
-        name = self.canonical(name)
-        for v in self.actions:
-            if v.name == name:
-                return v
-        return None
+        return _named(self.actions, self.canonical(name))
 
     def sensor_index(self, name: str) -> int:
         return self.sensor_names.index(self.canonical(name))

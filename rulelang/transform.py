@@ -199,28 +199,14 @@ class ToAst(Transformer[Token, Any]):
         return c[0]
 
     def conditions(self, c: list[Any]) -> list[Any]:
-        if not c:
-            return []
-        if len(c[0]) >= MAX_CONDITIONS:
-            _over(c[1][0].span, f"more than {MAX_CONDITIONS} conditions in one rule")
-        c[0].append(c[1])
-        return c[0]
+        return _appended(c, MAX_CONDITIONS, MAX_CONDITIONS, "conditions in one rule")
 
     def settings(self, c: list[Any]) -> list[Any]:
-        if not c:
-            return []
-        if len(c[0]) >= MAX_SETTINGS:
-            _over(c[1][0].span, f"more than {MAX_SETTINGS} settings in one action")
-        c[0].append(c[1])
-        return c[0]
+        return _appended(c, MAX_SETTINGS, MAX_SETTINGS, "settings in one action")
 
     def sequels(self, c: list[Any]) -> list[Any]:
-        if not c:
-            return []
-        if len(c[0]) + 1 >= MAX_STEPS:
-            _over(c[1][0].span, f"more than {MAX_STEPS} steps in one action sequence")
-        c[0].append(c[1])
-        return c[0]
+        # the sequence's first step is the rule's ``action``, not a sequel
+        return _appended(c, MAX_STEPS - 1, MAX_STEPS, "steps in one action sequence")
 
     def condition(self, c: list[Any]) -> tuple[Condition, ConditionPlace]:
         if len(c) == 1:
@@ -340,6 +326,18 @@ class ToAst(Transformer[Token, Any]):
 
     def rules_part(self, c: list[Any]) -> Parsed:
         return _assemble(c[0])
+
+
+def _appended(c: list[Any], room: int, limit: int, what: str) -> list[Any]:
+    """A left-recursive list of the grammar (``items: (items item)?``): ``c[0]`` with the
+    item ``c[1]`` (a pair whose first part has a ``span``) appended; an item past
+    ``room`` stops the parse, saying there are more than ``limit`` ``what``."""
+    if not c:
+        return []
+    if len(c[0]) >= room:
+        _over(c[1][0].span, f"more than {limit} {what}")
+    c[0].append(c[1])
+    return c[0]
 
 
 def _over(where: Any, message: str) -> None:
