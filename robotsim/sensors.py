@@ -197,33 +197,28 @@ def _jit_rays(
     return out
 
 
-def _walk_rays(
+class _RayStart(NamedTuple):
+    """Each ray's direction ``(dx, dy)`` (a ray parallel to an axis gets a tiny positive
+    component instead, so its crossing time there is inf), its length, and the cell of
+    its origin: column, row and index into ``PaddedGrid.flat``."""
+
+    dx: np.ndarray
+    dy: np.ndarray
+    length: np.ndarray
+    ix: np.ndarray
+    iy: np.ndarray
+    cell: np.ndarray
+
+
+def _ray_start(
     grid: PaddedGrid,
     episode: np.ndarray,
     x: np.ndarray,
     y: np.ndarray,
     angle_deg: np.ndarray,
     max_len: np.ndarray | float,
-) -> np.ndarray:
-    """:func:`cast_rays` by walking: each loop step takes every ray to its next cell."""
-    hit = np.full(x.shape[0], np.inf)
-    f, k = _walk_start(grid, episode, x, y, angle_deg, max_len, hit)
-    _walk(grid.flat, f, k, hit)
-    return hit
-
-
-def _walk_start(
-    grid: PaddedGrid,
-    episode: np.ndarray,
-    x: np.ndarray,
-    y: np.ndarray,
-    angle_deg: np.ndarray,
-    max_len: np.ndarray | float,
-    hit: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The rays' walk state packed in two arrays, floats ``(x, y, next x and y boundary,
-    dx, dy, length, boundary steps)`` and ints ``(ray, cell, y step, x step - y step)``,
-    for the rays that do not start in an obstacle (their ``hit`` is set to 0)."""
+) -> _RayStart:
+    """Where the numpy walks start from (:class:`_RayStart`)."""
     n = x.shape[0]
     a = angle_deg * _DEG
     dx = np.cos(a)
@@ -234,9 +229,38 @@ def _walk_start(
     iy = np.floor(y / c).astype(np.int64)
     stride = grid.stride
     cell = episode.astype(np.int64) * grid.plane + (1 + stride) + iy * stride + ix
+    dx = np.where(dx == 0.0, _TINY, dx)
+    dy = np.where(dy == 0.0, _TINY, dy)
+    return _RayStart(dx, dy, length, ix, iy, cell)
+
+
+def _walk_rays(
+    grid: PaddedGrid,
+    episode: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    angle_deg: np.ndarray,
+    max_len: np.ndarray | float,
+) -> np.ndarray:
+    """:func:`cast_rays` by walking: each loop step takes every ray to its next cell."""
+    hit = np.full(x.shape[0], np.inf)
+    f, k = _walk_start(grid, x, y, _ray_start(grid, episode, x, y, angle_deg, max_len), hit)
+    _walk(grid.flat, f, k, hit)
+    return hit
+
+
+def _walk_start(
+    grid: PaddedGrid, x: np.ndarray, y: np.ndarray, start: _RayStart, hit: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rays' walk state packed in two arrays, floats ``(x, y, next x and y boundary,
+    dx, dy, length, boundary steps)`` and ints ``(ray, cell, y step, x step - y step)``,
+    for the rays that do not start in an obstacle (their ``hit`` is set to 0)."""
+    n = x.shape[0]
+    c = grid.cell
+    stride = grid.stride
+    dx, dy, length, ix, iy, cell = start
     start_occ = grid.flat.take(cell, mode="clip")
-    # The walk works on compacted copies of the rays still going. A ray parallel to an
-    # axis gets a tiny positive component instead, so its crossing time there is inf.
+    # The walk works on compacted copies of the rays still going.
     if start_occ.any():
         hit[start_occ] = 0.0
         live = ~start_occ
@@ -244,8 +268,6 @@ def _walk_start(
         x, y, ix, iy, dx, dy, length, cell = (v[live] for v in (x, y, ix, iy, dx, dy, length, cell))
     else:
         orig = np.arange(n)
-    dx = np.where(dx == 0.0, _TINY, dx)
-    dy = np.where(dy == 0.0, _TINY, dy)
     px = dx > 0
     py = dy > 0
     # Coordinates of the next cell boundary on each axis, and the steps between them.
@@ -326,18 +348,9 @@ def _merge_rays(
     least ``i * c`` away along its axis, less rounding), and the walk reaches the ring
     of obstacles within cols (rows) crossings of an axis.
     """
-    a = angle_deg * _DEG
-    dx = np.cos(a)
-    dy = np.sin(a)
     c = grid.cell
-    n = x.shape[0]
-    length = np.broadcast_to(np.asarray(max_len, dtype=float), (n,))
-    ix = np.floor(x / c).astype(np.int64)
-    iy = np.floor(y / c).astype(np.int64)
     stride = grid.stride
-    cell = episode.astype(np.int64) * grid.plane + (1 + stride) + iy * stride + ix
-    dx = np.where(dx == 0.0, _TINY, dx)
-    dy = np.where(dy == 0.0, _TINY, dy)
+    dx, dy, length, ix, iy, cell = _ray_start(grid, episode, x, y, angle_deg, max_len)
     px = dx > 0
     py = dy > 0
     sx = np.where(px, 1, -1)
