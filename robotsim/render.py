@@ -147,6 +147,24 @@ def _label_steps(ax: Any, fig: Any, steps: Sequence[int], points: np.ndarray) ->
     return labels
 
 
+def _map_figure(
+    results: EpisodeResults, episode: int, config: SimConfig | None, inches: float, dpi: int
+) -> tuple[Any, Any, Any, Trajectories, SimConfig]:
+    """pyplot, and a new square figure and its axes with the map of ``episode`` drawn;
+    the episode's trajectories and the configuration (default: ``SimConfig()``). The
+    figure is closed if the map cannot be drawn."""
+    cfg = config or SimConfig()
+    traj = _traj(results)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(inches, inches), dpi=dpi)
+    try:
+        _draw_map(ax, traj.occupancy[episode], cfg)
+    except BaseException:
+        plt.close(fig)
+        raise
+    return plt, fig, ax, traj, cfg
+
+
 def draw_episode(
     results: EpisodeResults,
     *,
@@ -157,14 +175,10 @@ def draw_episode(
     task: str | None = None,
 ) -> Any:
     """The figure of one recorded episode (see :func:`render_episode`); the caller closes it."""
-    cfg = config or SimConfig()
-    traj = _traj(results)
-    plt = _pyplot()
-    i = episode
-    end = int(traj.end_step[i])
-    fig, ax = plt.subplots(figsize=(6.4, 6.4), dpi=110)
+    plt, fig, ax, traj, cfg = _map_figure(results, episode, config, 6.4, 110)
     try:
-        _draw_map(ax, traj.occupancy[i], cfg)
+        i = episode
+        end = int(traj.end_step[i])
         obj = traj.object[i, : end + 2]
         ax.plot(obj[:, 0], obj[:, 1], "-", color="tab:green", lw=1.5, label="object path")
         ax.plot(*obj[0], "o", color="tab:green", ms=6)
@@ -239,16 +253,12 @@ def render_gif(
     fps: int = 10,
 ) -> Path:
     """Animate one recorded episode to a GIF (needs pillow) and return its path."""
-    cfg = config or SimConfig()
-    traj = _traj(results)
-    plt = _pyplot()
-    from matplotlib.animation import FuncAnimation, PillowWriter
-
-    i = episode
-    end = int(traj.end_step[i])
-    fig, ax = plt.subplots(figsize=(4.8, 4.8), dpi=80)
+    plt, fig, ax, traj, cfg = _map_figure(results, episode, config, 4.8, 80)
     try:
-        _draw_map(ax, traj.occupancy[i], cfg)
+        i = episode
+        end = int(traj.end_step[i])
+        from matplotlib.animation import FuncAnimation, PillowWriter
+
         (rline,) = ax.plot([], [], "-", color="tab:blue", lw=1.5)
         (oline,) = ax.plot([], [], "-", color="tab:green", lw=1.2)
         (rdot,) = ax.plot([], [], "s", color="tab:blue", ms=5)
