@@ -82,27 +82,29 @@ class _Map:
             best = min(best, (0.0 - y) / dy)
         c = self.c
         for cx, cy in cells:
-            if dx != 0.0:
-                t1 = (cx - x) / dx
-                t2 = (cx + c - x) / dx
-                lox, hix = (t1, t2) if t1 < t2 else (t2, t1)
-            elif cx <= x < cx + c:
-                lox, hix = -_INF, _INF
-            else:
+            on_x = _slab(x, dx, cx, c)
+            if on_x is None:
                 continue
-            if dy != 0.0:
-                t1 = (cy - y) / dy
-                t2 = (cy + c - y) / dy
-                loy, hiy = (t1, t2) if t1 < t2 else (t2, t1)
-            elif cy <= y < cy + c:
-                loy, hiy = -_INF, _INF
-            else:
+            on_y = _slab(y, dy, cy, c)
+            if on_y is None:
                 continue
-            enter = max(lox, loy)
-            leave = min(hix, hiy)
+            enter = max(on_x[0], on_y[0])
+            leave = min(on_x[1], on_y[1])
             if enter <= leave and leave > 0.0:
                 best = min(best, max(enter, 0.0))
         return best if best <= length else _INF
+
+
+def _slab(p: float, d: float, lo: float, width: float) -> tuple[float, float] | None:
+    """When the ray ``p + t * d`` along one axis is within ``[lo, lo + width]``: the times
+    it enters and leaves (±inf for a ray parallel to the axis inside), None for never."""
+    if d != 0.0:
+        t1 = (lo - p) / d
+        t2 = (lo + width - p) / d
+        return (t1, t2) if t1 < t2 else (t2, t1)
+    if lo <= p < lo + width:
+        return -_INF, _INF
+    return None
 
 
 def _quantise(d: float, seen: bool, limit: int, config: SimConfig) -> int:
