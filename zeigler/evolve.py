@@ -22,7 +22,6 @@ import numpy as np
 
 from rulelang.ast import Rule, RuleSet
 from rulelang.errors import ZeiglerError
-from zeigler.config import ZeiglerConfig
 from zeigler.credit import (
     complexities,
     paired_gain_significant,
@@ -31,9 +30,9 @@ from zeigler.credit import (
     rule_set_performance,
     utilization,
 )
-from zeigler.generators import SeedKey, generator_from_json, generator_to_json
 from zeigler.history import HistoryEntry, RuleHistory
-from zeigler.master import MasterRule, MasterRuleSet, rule_set_from_json, rule_set_to_json
+from zeigler.learner import SpeciesLearner
+from zeigler.master import MasterRule, MasterRuleSet, rule_set_to_json
 from zeigler.operators import generate_rules, rule_key
 from zeigler.population import initial_population
 from zeigler.report import GenerationReport
@@ -98,7 +97,7 @@ def _firing_key(e: MasterRule) -> tuple[float, int, bool, int]:
     return (-e.rule.strength, -e.created, not seed, e.rule_id if seed else -e.rule_id)
 
 
-class Zeigler:
+class Zeigler(SpeciesLearner):
     """One species evolving under Zeigler's adaptive system (docs/design.md §5).
 
     Attributes:
@@ -111,24 +110,13 @@ class Zeigler:
         space_ids: master ids of the next problem space r_{g+1}.
     """
 
-    def __init__(
-        self,
-        name: str,
-        seed: RuleSet,
-        task: Task,
-        config: ZeiglerConfig,
-        seed_seq: np.random.SeedSequence,
-    ) -> None:
-        self.name = name
-        self.seed = seed
-        self.task = task
-        self.config = config
-        self._key = SeedKey.of(seed_seq)
-        self.rng = np.random.Generator(np.random.PCG64(self._derive(_RNG, 0)))
+    _RNG_KEY = (_RNG, 0)
+
+    def _start(self) -> None:
+        """The seed's R0, the initial population in the master set and the first problem
+        space r_1 (docs/design.md §5)."""
+        seed, config = self.seed, self.config
         self.r0: tuple[Rule, ...] = tuple(seed.rules)
-        self.generation = 0
-        self.master = MasterRuleSet()
-        self.history = RuleHistory()
         self.best: RuleSet = seed.with_rules(())
         self._best_ids: tuple[int, ...] = ()
         self.best_cr = -math.inf
@@ -141,7 +129,7 @@ class Zeigler:
 
         population = initial_population(
             seed.rules,
-            task.schema,
+            self.task.schema,
             config.max_population,
             self.rng,
             max_conditions=config.max_conditions,
@@ -440,14 +428,9 @@ class Zeigler:
         ``fragments``: the master set as a ready :class:`~zeigler.rundir.Fragment` of
         JSON text (for :func:`zeigler.rundir.dumps`; the checkpoint of every generation).
         """
+        seed = self._seed_fragment() if fragments else rule_set_to_json(self.seed)
         return {
-            "format": STATE_FORMAT,
-            "name": self.name,
-            "config": self.config.to_json(),
-            "seed": self._seed_fragment() if fragments else rule_set_to_json(self.seed),
-            **self._key.to_json(),
-            "rng": generator_to_json(self.rng),
-            "generation": self.generation,
+            **self._state_head(STATE_FORMAT, seed),
             "mode": self._mode,
             "master": self.master.to_json_fragment() if fragments else self.master.to_json(),
             "history": self.history.to_json_fragment() if fragments else self.history.to_json(),
@@ -471,14 +454,8 @@ class Zeigler:
             raise ZeiglerError(f"not a saved species state (expected format {STATE_FORMAT!r})")
         try:
             self = cls.__new__(cls)
-            self.name = str(d["name"])
-            self.config = ZeiglerConfig.from_json(d["config"])
-            self.seed = rule_set_from_json(d["seed"])
-            self.task = task
-            self._key = SeedKey.from_json(d)
-            self.rng = generator_from_json(d["rng"])
+            self._load_head(d, task)
             self.r0 = tuple(self.seed.rules)
-            self.generation = int(d["generation"])
             mode = d["mode"]
             if mode not in ("best", "experimental"):
                 raise ZeiglerError(f"bad selection mode {mode!r} in saved state")

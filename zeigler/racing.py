@@ -49,12 +49,11 @@ import numpy as np
 
 from rulelang.ast import Rule, RuleSet
 from rulelang.errors import ZeiglerError
-from zeigler.config import ZeiglerConfig
 from zeigler.credit import complexities, rule_credit, utilization
 from zeigler.edits import Edit, Insert, Rebase, Replace, apply_edit, describe_edit, ranked
-from zeigler.generators import SeedKey, generator_from_json, generator_to_json
 from zeigler.history import HistoryEntry, RuleHistory
-from zeigler.master import MasterRuleSet, rule_set_from_json, rule_set_to_json, rule_to_json
+from zeigler.learner import SpeciesLearner
+from zeigler.master import MasterRuleSet, rule_set_to_json, rule_to_json
 from zeigler.operators import rule_key
 from zeigler.pools import ProblemPool, Record, records_of
 from zeigler.proposals import Proposal, ProposalContext, operator_counts, propose
@@ -161,7 +160,7 @@ def _digest(edit: Edit) -> str:
     return hashlib.sha256(canonical(key).encode()).hexdigest()[:20]
 
 
-class Racer:
+class Racer(SpeciesLearner):
     """One species (or the collaboration) under the racing learner.
 
     The same attributes as :class:`zeigler.evolve.Zeigler` where a coordinator or the
@@ -170,23 +169,11 @@ class Racer:
     ``best_cr`` (its CR on the confirmation pool), ``r0``.
     """
 
-    def __init__(
-        self,
-        name: str,
-        seed: RuleSet,
-        task: Task,
-        config: ZeiglerConfig,
-        seed_seq: np.random.SeedSequence,
-    ) -> None:
-        self.name = name
-        self.seed = seed
-        self.task = task
-        self.config = config
-        self._key = SeedKey.of(seed_seq)
-        self.rng = np.random.Generator(np.random.PCG64(self._derive(_RNG)))
-        self.generation = 0
-        self.master = MasterRuleSet()
-        self.history = RuleHistory()
+    _RNG_KEY = (_RNG,)
+
+    def _start(self) -> None:
+        """The seed as the incumbent, its rules in the master set; empty pools."""
+        seed = self.seed
         rules = ranked(seed.rules)
         self._ids = tuple(self.master.add(r, 0, origin="seed") for r in rules)
         self._rules = rules
@@ -733,13 +720,7 @@ class Racer:
             raise RuntimeError(f"{self.name}: cannot save in the middle of a generation")
         restore = self._restore_problems
         return {
-            "format": STATE_FORMAT,
-            "name": self.name,
-            "config": self.config.to_json(),
-            "seed": rule_set_to_json(self.seed),
-            **self._key.to_json(),
-            "rng": generator_to_json(self.rng),
-            "generation": self.generation,
+            **self._state_head(STATE_FORMAT, rule_set_to_json(self.seed)),
             "rules": [rule_to_json(r) for r in self._rules],
             "rule_ids": list(self._ids),
             "master": self.master.to_json_fragment() if fragments else self.master.to_json(),
@@ -767,13 +748,7 @@ class Racer:
             raise ZeiglerError(f"not a saved racer state (expected format {STATE_FORMAT!r})")
         try:
             self = cls.__new__(cls)
-            self.name = str(d["name"])
-            self.config = ZeiglerConfig.from_json(d["config"])
-            self.seed = rule_set_from_json(d["seed"])
-            self.task = task
-            self._key = SeedKey.from_json(d)
-            self.rng = generator_from_json(d["rng"])
-            self.generation = int(d["generation"])
+            self._load_head(d, task)
             self._rules = tuple(rule_from_json(x) for x in d["rules"])
             self._ids = tuple(int(i) for i in d["rule_ids"])
             self.master = MasterRuleSet.from_json(d["master"])
