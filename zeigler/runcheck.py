@@ -96,6 +96,14 @@ def _list(v: Any, where: str, path: str, most: int = _MAX_COUNT) -> list[Any]:
     return v
 
 
+def _fixed(v: Any, where: str, path: str, n: int, expected: str) -> list[Any]:
+    """``v``, a list of exactly ``n`` items (``expected`` says what they are, for messages)."""
+    t = _list(v, where, path, most=n)
+    if len(t) != n:
+        _fail(where, path, f"expected {expected}")
+    return t
+
+
 def _int(v: Any, where: str, path: str, lo: int = 0, hi: int = _MAX_COUNT) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         _fail(where, path, f"expected a whole number, found {_kind(v)}")
@@ -401,9 +409,7 @@ def _provenance(v: Any, known: set[str], where: str) -> None:
     """``[rule id, [[species, rule id], ...]]`` pairs naming the run's species."""
     for k, item in enumerate(_list(v, where, "coevolution.provenance")):
         at = f"coevolution.provenance[{k}]"
-        pair = _list(item, where, at, most=2)
-        if len(pair) != 2:
-            _fail(where, at, "expected [rule id, sources]")
+        pair = _fixed(item, where, at, 2, "[rule id, sources]")
         _int(pair[0], where, f"{at}[0]")
         for j, src in enumerate(_list(pair[1], where, f"{at}[1]", most=_MAX_SPECIES * 1000)):
             s = _list(src, where, f"{at}[1][{j}]", most=2)
@@ -421,9 +427,7 @@ def _last_merge(v: Any, where: str) -> None:
     if "steps" in m:
         _int(m["steps"], where, f"{at}.steps", 0, 2**62)
     for j, kind in enumerate(_list(m["kinds"], where, f"{at}.kinds", 100)):
-        pair = _list(kind, where, f"{at}.kinds[{j}]", most=2)
-        if len(pair) != 2:
-            _fail(where, f"{at}.kinds[{j}]", "expected [kind, count]")
+        pair = _fixed(kind, where, f"{at}.kinds[{j}]", 2, "[kind, count]")
         _str(pair[0], where, f"{at}.kinds[{j}][0]")
         _int(pair[1], where, f"{at}.kinds[{j}][1]")
 
@@ -453,9 +457,7 @@ def _rule(v: Any, where: str, path: str) -> Rule:
     d = _obj(v, where, path, ("if", "then", "strength"))
     conditions = []
     for k, c in enumerate(_list(d["if"], where, f"{path}.if", most=_MAX_SENSORS)):
-        t = _list(c, where, f"{path}.if[{k}]", most=3)
-        if len(t) != 3:
-            _fail(where, f"{path}.if[{k}]", "expected [sensor, low, high]")
+        t = _fixed(c, where, f"{path}.if[{k}]", 3, "[sensor, low, high]")
         conditions.append(
             Condition(
                 _str(t[0], where, f"{path}.if[{k}][0]"),
@@ -467,9 +469,7 @@ def _rule(v: Any, where: str, path: str) -> Rule:
     for j, a in enumerate(_list(d["then"], where, f"{path}.then", most=_MAX_SENSORS)):
         settings = []
         for k, s in enumerate(_list(a, where, f"{path}.then[{j}]", most=_MAX_SENSORS)):
-            t = _list(s, where, f"{path}.then[{j}][{k}]", most=2)
-            if len(t) != 2:
-                _fail(where, f"{path}.then[{j}][{k}]", "expected [variable, value]")
+            t = _fixed(s, where, f"{path}.then[{j}][{k}]", 2, "[variable, value]")
             settings.append(
                 Setting(
                     _str(t[0], where, f"{path}.then[{j}][{k}][0]"),
