@@ -247,6 +247,12 @@ def _coevolution(d: Any, where: str, path: str) -> None:
     from zeigler.coevolve.config import CoevolutionConfig
 
     bounds = {"merge_problems": (1, MAX_PROBLEMS), "collaboration_entrants": (1, _MAX_COUNT)}
+    if (
+        isinstance(d, dict)
+        and "collaboration_confirm_z" in d
+        and d["collaboration_confirm_z"] is None
+    ):
+        d = {k: v for k, v in d.items() if k != "collaboration_confirm_z"}  # the species' z
     _fields(d, CoevolutionConfig, where, path, bounds)
 
 

@@ -61,6 +61,43 @@ def test_every_instance_is_a_racer_and_the_first_merge_seeds_the_collaboration()
     assert all(r.steps > 0 for _, r in rep.species)
 
 
+def test_the_collaboration_confirms_at_its_own_z() -> None:
+    import dataclasses
+
+    import pytest
+
+    from rulelang.errors import ZeiglerError
+    from zeigler.runcheck import _coevolution
+
+    co = make()
+    co.step()
+    assert co.collaboration is not None
+    assert co.collaboration.config.racing.accept_z == 0.5
+    assert all(z.config.racing.accept_z == 2.0 for z in co.species.values())
+    task = PursuitTask(max_step=10)
+    species_z = Coevolution(
+        [LEFT, RIGHT],
+        {"pursuit": task, "combined": task},
+        CONFIG,
+        CoevolutionConfig(merge_problems=3, collaboration_confirm_z=None),
+        3,
+        PursuitStates(),
+    )
+    assert species_z.collaboration_config().racing.accept_z == 2.0
+    # a run directory saved before the option existed confirmed at the species' z
+    old = CoevolutionConfig().to_json()
+    del old["collaboration_confirm_z"]
+    assert CoevolutionConfig.from_json(old).collaboration_confirm_z is None
+    for bad in (-1.0, True, "1"):
+        with pytest.raises(ZeiglerError):
+            CoevolutionConfig(collaboration_confirm_z=bad)  # type: ignore[arg-type]
+    # config.json may hold null (the species' z), but not a string
+    saved = dataclasses.replace(CoevolutionConfig(), collaboration_confirm_z=None).to_json()
+    _coevolution(saved, "config.json", "config.coevolution")
+    with pytest.raises(ZeiglerError, match="collaboration_confirm_z"):
+        _coevolution({**saved, "collaboration_confirm_z": "1"}, "config.json", "c")
+
+
 def test_a_later_merge_is_offered_to_the_collaborations_race() -> None:
     """A merge made after generation g (g > 1) races in the collaboration's generation g,
     which runs in step g + 1 and reports it."""

@@ -85,6 +85,11 @@ class CoevolutionConfig:
             gain is this many standard errors (2: held-out success over run seeds 1–8
             73.8% against 72.8% with 0 and no run below 72%, docs/fidelity.md
             "Coevolution: a tracker that slows beside the object").
+        collaboration_confirm_z: racing learner: the collaboration's
+            ``RacingConfig.accept_z``, the paired confirmation z a finalist must exceed
+            to become its best-so-far (the species keep theirs). Its gains are small and
+            its confirmations short of power, so it accepts at a lower z than the
+            species (docs/design.md §8.6); None: the species' value.
     """
 
     merge_problems: int = 100
@@ -97,6 +102,7 @@ class CoevolutionConfig:
     collaboration_budget: float = 8.0
     collaboration_entrants: int = 24
     collaboration_accept_z: float = 2.0
+    collaboration_confirm_z: float | None = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.merge_problems, int) or self.merge_problems < 1:
@@ -116,6 +122,8 @@ class CoevolutionConfig:
             if isinstance(scale, bool) or not isinstance(scale, int | float) or not scale > 0:
                 raise ZeiglerError(f"{name} must be > 0, not {scale!r}")
         check_accept_z("collaboration_accept_z", self.collaboration_accept_z)
+        if self.collaboration_confirm_z is not None:
+            check_accept_z("collaboration_confirm_z", self.collaboration_confirm_z)
         n = self.collaboration_entrants
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ZeiglerError(f"collaboration_entrants must be a positive integer, not {n!r}")
@@ -129,8 +137,9 @@ class CoevolutionConfig:
     def from_json(cls, d: object) -> CoevolutionConfig:
         """Inverse of :meth:`to_json`; missing keys take defaults, unknown keys are errors
         (``zeigler.config``'s loader). A saved configuration without
-        ``collaboration_accept_z`` accepted any re-test gain: 0."""
+        ``collaboration_accept_z`` accepted any re-test gain: 0; one without
+        ``collaboration_confirm_z`` confirmed with the species' z: None."""
         if isinstance(d, Mapping):
-            d = {"collaboration_accept_z": 0.0, **d}
+            d = {"collaboration_accept_z": 0.0, "collaboration_confirm_z": None, **d}
         loaded: CoevolutionConfig = _from_json(cls, d, "coevolution configuration")
         return loaded

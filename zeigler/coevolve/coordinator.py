@@ -209,13 +209,19 @@ class Coevolution:
 
     def collaboration_config(self) -> ZeiglerConfig:
         """The collaboration's configuration: M, P, P_c scaled (``collaboration_scale``),
-        and its acceptance test (``collaboration_accept_z``)."""
+        and its acceptance test (``collaboration_accept_z``); with the racing learner,
+        the race's budget, entrants and confirmation z (``collaboration_budget``,
+        ``collaboration_entrants``, ``collaboration_confirm_z``)."""
         scale = float(self.coevo.collaboration_scale)
         if self.config.model == "racing":  # the race's budget is scaled
             rc = self.config.racing
             episodes = max(1, round(rc.episodes * float(self.coevo.collaboration_budget)))
+            z = self.coevo.collaboration_confirm_z
             racing = dataclasses.replace(
-                rc, episodes=episodes, entrants=self.coevo.collaboration_entrants
+                rc,
+                episodes=episodes,
+                entrants=self.coevo.collaboration_entrants,
+                accept_z=rc.accept_z if z is None else float(z),
             )
             return self.config.replace(racing=racing)
         c = self.config.replace(accept_z=float(self.coevo.collaboration_accept_z))
