@@ -5,14 +5,19 @@ Usage::
     .venv/bin/python experiments/coevolution_variant.py --seeds 1 2 3 4 5 6 7 8 \\
         [--config '{"initial_space": "seed"}'] [--coevolution '{"remerge": "every"}'] \\
         [--seed-files rules/avoid.rule rules/track.rule] [--generations 100] [--maps 200] \\
-        [--json] [--trace] [--keep DIR]
+        [--maps-seed 1] [--json] [--trace] [--keep DIR]
 
 For each run seed: ``Coevolution`` as ``zeigler evolve rules/avoid.rule rules/track.rule``
 builds it (every instance with ``coevolution_zeigler_config()`` and the changed
 configuration), ``--generations`` steps and the pending collaboration generation,
 then its ``collaboration.rule`` text — as the run directory would hold it — scored
-with ``zeigler run FILE --task combined --maps N`` (held-out maps, docs/design.md D10). With
-``--config '{}'`` the figures are the main job's (docs/results.md). Prints the
+with ``zeigler run FILE --task combined --maps N --seed S`` (held-out maps, docs/design.md
+D10; ``--maps-seed`` is S). With ``--config '{}'`` the figures are the main job's
+(docs/results.md: ``--generations 30 --maps 1000 --maps-seed 5``). A ``"racing"`` entry of
+``--config`` changes fields of ``RacingConfig`` (e.g. ``'{"racing": {"repairs": 0}}'``);
+``--coevolution`` changes the coevolution's, e.g. the collaboration's confirmation z
+(``'{"collaboration_confirm_z": 2.0}'``, docs/design.md §8.6); ``--collaboration-racing``
+changes the collaboration's ``RacingConfig`` alone (``'{"entrants": 48}'``). Prints the
 success per seed, their mean, and as references measured in the same run the
 reactive baseline's success on the same maps and the seed files' acting jointly
 (the fitter on the combined task first, as the merge orders them).
@@ -21,6 +26,7 @@ reactive baseline's success on the same maps and the seed files' acting jointly
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -32,11 +38,14 @@ REPO = Path(__file__).resolve().parent.parent
 SEED_FILES = (REPO / "rules" / "avoid.rule", REPO / "rules" / "track.rule")
 
 
-def held_out(args: list[str], maps: int) -> dict[str, Any]:
-    """``zeigler run ARGS --task combined --maps N --json`` as a dict."""
+def held_out(args: list[str], maps: int, seed: int = 1) -> dict[str, Any]:
+    """``zeigler run ARGS --task combined --maps N --seed S --json`` as a dict."""
     cmd = [sys.executable, "-m", "zeigler", "run", *args, "--task", "combined"]
     out = subprocess.run(
-        [*cmd, "--maps", str(maps), "--json"], capture_output=True, text=True, check=True
+        [*cmd, "--maps", str(maps), "--seed", str(seed), "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
     )
     result: dict[str, Any] = json.loads(out.stdout)
     return result
@@ -49,9 +58,11 @@ def collaboration_text(
     coevolution: dict[str, Any] | None = None,
     seed_files: tuple[Path, ...] = SEED_FILES,
     trace: bool = False,
+    collaboration_racing: dict[str, Any] | None = None,
 ) -> str:
-    """The collaboration rule file of one run with the changed configuration; ``trace``
-    prints each generation's modes, CRs and acceptances to stderr."""
+    """The collaboration rule file of one run with the changed configuration
+    (``collaboration_racing``: fields of the collaboration's ``RacingConfig`` alone);
+    ``trace`` prints each generation's modes, CRs and acceptances to stderr."""
     from robotsim.config import SimConfig
     from zeigler.coevolve import (
         Coevolution,
@@ -67,9 +78,19 @@ def collaboration_text(
     sim = SimConfig()
     species = load_species([str(p) for p in seed_files], robot_schema(sim))
     tasks = {t: RobotTask(t, sim) for t in sorted({s.task for s in species} | {"combined"})}
-    zcfg = coevolution_zeigler_config().replace(**changes)
+    base = coevolution_zeigler_config()
+    racing = changes.get("racing", {})
+    other = {k: v for k, v in changes.items() if k != "racing"}
+    zcfg = base.replace(racing=dataclasses.replace(base.racing, **racing), **other)
     ccfg = CoevolutionConfig(**(coevolution or {}))
-    co = Coevolution(species, tasks, zcfg, ccfg, seed, RobotStateCollector(sim))
+    own = dict(collaboration_racing or {})
+
+    class Variant(Coevolution):
+        def collaboration_config(self) -> Any:
+            c = super().collaboration_config()
+            return c.replace(racing=dataclasses.replace(c.racing, **own)) if own else c
+
+    co = Variant(species, tasks, zcfg, ccfg, seed, RobotStateCollector(sim))
     for _ in range(generations):
         rep = co.step()
         if trace:
@@ -93,9 +114,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     p.add_argument("--config", default="{}", help="ZeiglerConfig fields as JSON")
     p.add_argument("--coevolution", default="{}", help="CoevolutionConfig fields as JSON")
+    p.add_argument(
+        "--collaboration-racing",
+        default="{}",
+        help="fields of the collaboration's RacingConfig alone, as JSON",
+    )
     p.add_argument("--seed-files", nargs="+", type=Path, default=list(SEED_FILES))
     p.add_argument("--generations", type=int, default=100)
     p.add_argument("--maps", type=int, default=200)
+    p.add_argument("--maps-seed", type=int, default=1, help="seed of the held-out maps")
     p.add_argument("--json", action="store_true")
     p.add_argument("--keep", type=Path, help="also write each collaboration-SEED.rule here")
     p.add_argument(
@@ -110,17 +137,23 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             path = Path(tmp) / f"collaboration-{seed}.rule"
             text = collaboration_text(
-                seed, args.generations, changes, coevolution, seed_files, args.trace
+                seed,
+                args.generations,
+                changes,
+                coevolution,
+                seed_files,
+                args.trace,
+                json.loads(args.collaboration_racing),
             )
             path.write_text(text, encoding="utf-8")
             if args.keep:
                 args.keep.mkdir(parents=True, exist_ok=True)
                 (args.keep / path.name).write_text(text, encoding="utf-8")
-            res = held_out([str(path)], args.maps)
+            res = held_out([str(path)], args.maps, args.maps_seed)
             runs.append({"seed": seed, "success_rate": res["success_rate"]})
-    reactive = held_out(["--baseline", "reactive"], args.maps)["success_rate"]
+    reactive = held_out(["--baseline", "reactive"], args.maps, args.maps_seed)["success_rate"]
     # the seed files acting jointly, merged as a run merges them (the fitter decides)
-    jointly = held_out([str(f) for f in seed_files], args.maps)["success_rate"]
+    jointly = held_out([str(f) for f in seed_files], args.maps, args.maps_seed)["success_rate"]
     mean = sum(r["success_rate"] for r in runs) / len(runs)
     out = {
         "config": changes,
