@@ -150,9 +150,6 @@ class Zeigler(SpeciesLearner):
 
     # --- seeds ----------------------------------------------------------------------------------
 
-    def _derive(self, kind: int, generation: int) -> np.random.SeedSequence:
-        return self._key.derive(kind, generation)
-
     def training_seeds(self, generation: int) -> list[np.random.SeedSequence]:
         """Problem seeds of a generation: fixed for the original model, fresh for the modified."""
         g = 0 if self.config.model == "original" else generation

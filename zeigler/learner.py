@@ -45,11 +45,15 @@ class SpeciesLearner:
         self.task = task
         self.config = config
         self._key = SeedKey.of(seed_seq)
-        self.rng = np.random.Generator(np.random.PCG64(self._key.derive(*self._RNG_KEY)))
+        self.rng = np.random.Generator(np.random.PCG64(self._derive(*self._RNG_KEY)))
         self.generation = 0
         self.master = MasterRuleSet()
         self.history = RuleHistory()
         self._start()
+
+    def _derive(self, *key: int) -> np.random.SeedSequence:
+        """The seed sequence at ``key`` below the learner's own."""
+        return self._key.derive(*key)
 
     def _start(self) -> None:
         """Set the learner's own state at the start of a run."""

@@ -156,17 +156,15 @@ class ProblemPool:
 
     def diverging(self, edit: Edit) -> np.ndarray:
         """Positions (ascending) of the problems where ``edit`` changes some decision."""
-        changed = self.table.changed(edit)
-        hit = np.zeros(len(self._records), dtype=bool)
-        hit[self.problem_of_state[changed]] = True
-        return np.flatnonzero(hit)
+        return self.first_changed(edit)[0]
 
     def first_changed(self, edit: Edit) -> tuple[np.ndarray, np.ndarray]:
-        """The problems where ``edit`` changes some decision (positions, ascending, as
-        :meth:`diverging`) and the readings of the first state it changes in each."""
+        """The problems where ``edit`` changes some decision (positions, ascending) and the
+        index of the first state it changes in each (:meth:`state`, ``table.states``)."""
         changed = np.flatnonzero(self.table.changed(edit))
-        positions, first = np.unique(self.problem_of_state[changed], return_index=True)
-        return positions.astype(np.int64), self.table.states(changed[first])
+        p = self.problem_of_state[changed]  # non-decreasing: states lie problem by problem
+        start = np.flatnonzero(np.diff(p, prepend=-1))
+        return p[start].astype(np.int64), changed[start]
 
     def firings(self, n_rules: int, problems: np.ndarray | None = None) -> np.ndarray:
         """(P, n_rules) how often each rule decided on each problem (f_ip, docs/design.md §5)."""

@@ -87,6 +87,7 @@ class _Candidate:
 
     proposal: Proposal
     screen: np.ndarray  # screening-pool positions where it decides otherwise, in race order
+    first: np.ndarray  # per such position, ascending: the first state it changes there
     rules: tuple[Rule, ...] = ()  # the candidate list, made when it enters the race
     done: int = 0  # how many of them it has run on
     gain: float = 0.0  # sum of paired C_p differences so far
@@ -201,9 +202,6 @@ class Racer(SpeciesLearner):
         return self._rules
 
     # -- seeds ----------------------------------------------------------------------------------
-
-    def _derive(self, *key: int) -> np.random.SeedSequence:
-        return self._key.derive(*key)
 
     def problem_seed(self, k: int) -> np.random.SeedSequence:
         """The seed of the run's problem number ``k``."""
@@ -428,7 +426,7 @@ class Racer(SpeciesLearner):
         for k, p in enumerate(props):
             if self._tabu and _digest(p.edit) in self._tabu:
                 continue  # rejected lately (the pools have not moved on much since)
-            where = pool.diverging(p.edit)
+            where, first = pool.first_changed(p.edit)
             if where.size == 0:
                 continue
             nf = int(failed[where].sum())
@@ -436,7 +434,7 @@ class Racer(SpeciesLearner):
             if isinstance(p.edit, Rebase) or p.kind == "repair":
                 score = math.inf  # offered sets and repairs always race
             order = where[np.argsort(rank[where], kind="stable")]
-            scored.append((score, k, _Candidate(p, order)))
+            scored.append((score, k, _Candidate(p, order, first)))
         scored.sort(key=lambda t: (-t[0], t[1]))
         ranked_c = [c for _, _, c in scored]
         k = self._entrants(ranked_c)
@@ -530,8 +528,8 @@ class Racer(SpeciesLearner):
             gains = np.array([c.runs[int(p)].credit for p in pos]) - pool.credit[pos]
             if not (gains > 0).any():
                 continue
-            where, firsts = pool.first_changed(edit)
-            states = firsts[np.searchsorted(where, pos)]  # every run problem is a changed one
+            at = np.searchsorted(np.sort(c.screen), pos)  # every run problem is a changed one
+            states = pool.table.states(c.first[at])
             fold = numbers[pos] % 2 == 0
             fix = validated_repair(edit.rule, schema, sensors, states, gains, fold)
             if fix is None or fix.predicted <= max(c.gain, 0.0) or fix.kept < rc.min_changed:

@@ -141,9 +141,12 @@ def _fields(
     """A configuration object: the fields of dataclass ``cls``, each of its default's type
     (an int where the default is a number, a list for a tuple) and in range."""
     known = {f.name: f.default for f in fields(cls)}
+    optional = {f.name for f in fields(cls) if "None" in str(f.type)}
     obj = _obj(d, where, path, (), known)
     for key, value in obj.items():
         default, at = known[key], f"{path}.{key}"
+        if value is None and key in optional:
+            continue  # a field of type ``X | None``: null is one of its values
         if isinstance(default, bool):
             if not isinstance(value, bool):
                 _fail(where, at, f"expected true or false, found {_kind(value)}")
@@ -247,12 +250,6 @@ def _coevolution(d: Any, where: str, path: str) -> None:
     from zeigler.coevolve.config import CoevolutionConfig
 
     bounds = {"merge_problems": (1, MAX_PROBLEMS), "collaboration_entrants": (1, _MAX_COUNT)}
-    if (
-        isinstance(d, dict)
-        and "collaboration_confirm_z" in d
-        and d["collaboration_confirm_z"] is None
-    ):
-        d = {k: v for k, v in d.items() if k != "collaboration_confirm_z"}  # the species' z
     _fields(d, CoevolutionConfig, where, path, bounds)
 
 

@@ -4,12 +4,17 @@ incumbent, credit flows back, and runs are reproducible and resume exactly."""
 
 from __future__ import annotations
 
-import numpy as np
+import dataclasses
 
+import numpy as np
+import pytest
+
+from rulelang.errors import ZeiglerError
 from tests.zeigler.test_coevolve import PursuitStates, move_rule, spec
 from zeigler.coevolve import Coevolution, CoevolutionConfig, held_out_seeds
 from zeigler.config import RacingConfig, ZeiglerConfig
 from zeigler.racing import Racer
+from zeigler.runcheck import _coevolution
 from zeigler.task import PursuitTask
 
 #: weak species: each stands still over part of the offsets (they learn for a few
@@ -62,13 +67,6 @@ def test_every_instance_is_a_racer_and_the_first_merge_seeds_the_collaboration()
 
 
 def test_the_collaboration_confirms_at_its_own_z() -> None:
-    import dataclasses
-
-    import pytest
-
-    from rulelang.errors import ZeiglerError
-    from zeigler.runcheck import _coevolution
-
     co = make()
     co.step()
     assert co.collaboration is not None
