@@ -8,12 +8,13 @@ The experiment (docs/design.md §6, dissertation 4.4): two species (``rules/avoi
 generations, MAX_STEP 100, the default number of problems. This script
 
 1. runs the **short version** through the real command line, ``zeigler evolve ...
-   --generations 30 --out <temp dir>``, serially and with ``--workers 2``, alternately
-   three times each in the same run (``--repeats``; the best of each is kept: the machine
-   is shared), and checks that all give the same rule files: ``speedup_workers2``; and
-   the same ratio for the generations alone (their ``wall_s`` in ``history.jsonl``,
-   generation 2 on: no start-up, first jobs or final picture):
-   ``speedup_workers2_generations``;
+   --generations 30 --out <temp dir>``, serially (``--workers 1``), with ``--workers 2``
+   (two threads, every learner on its own) and with ``--workers 2 --processes``,
+   alternately three times each in the same run (``--repeats``; the best of each is
+   kept: the machine is shared), and checks that all give the same rule files:
+   ``speedup_workers2`` (threads) and ``speedup_workers2_processes``; and the same ratio
+   for the generations alone (their ``wall_s`` in ``history.jsonl``, generation 2 on: no
+   start-up, first jobs or final picture): ``speedup_workers2_generations``;
 2. runs the **full experiment** the same way, ``--generations 800``, serially:
    ``full_run_s`` (wall), its CPU seconds and peak memory (``peak_rss_mb``: the run's
    own ``wait4`` rusage and the sum over its process tree sampled from ``/proc``),
@@ -420,8 +421,9 @@ def _print_table(res: dict[str, Any]) -> None:
         )
     same = "identical" if res["workers_same_results"] else "DIFFERENT"
     print(
-        f"  speedup --workers 2: {res['speedup_workers2']:.2f} (rule files {same}); "
-        f"the generations alone: {res['speedup_workers2_generations']:.2f}"
+        f"  speedup --workers 2 (threads): {res['speedup_workers2']:.2f} (rule files "
+        f"{same}); the generations alone: {res['speedup_workers2_generations']:.2f}; "
+        f"--workers 2 --processes: {res['speedup_workers2_processes']:.2f}"
     )
     full = res.get("full")
     if full is not None:
@@ -502,18 +504,23 @@ def main(argv: list[str] | None = None) -> int:
     default = ZeiglerConfig()
     problems = default.problems
     ref = reference(problems, 5)
-    # Alternate serial and --workers 2; keep the best of each (a shared machine).
+    # Alternate serial, two threads and two processes; keep the best of each (a shared
+    # machine).
     runs = {1: [], 2: []}  # type: dict[int, list[dict[str, Any]]]
+    procs: list[dict[str, Any]] = []
     for _ in range(1 if args.quick else max(1, args.repeats)):
         for w in (1, 2):
             runs[w].append(cli_run(args.short, w))
+        procs.append(cli_run(args.short, 2, ("--processes",)))
     short = [min(runs[w], key=lambda r: r["wall_s"]) for w in (1, 2)]
-    same = all(r["rule_files"] == runs[1][0]["rule_files"] for r in runs[1] + runs[2])
+    best_procs = min(procs, key=lambda r: r["wall_s"])
+    same = all(r["rule_files"] == runs[1][0]["rule_files"] for r in runs[1] + runs[2] + procs)
     res: dict[str, Any] = {
         "full_run_s": None,
         "full_run_extrapolated": False,
         "peak_rss_mb": 0.0,
         "speedup_workers2": short[0]["wall_s"] / short[1]["wall_s"],
+        "speedup_workers2_processes": short[0]["wall_s"] / best_procs["wall_s"],
         "speedup_workers2_generations": _generations_ratio(runs),
         "workers_same_results": same,
         "short_generations": args.short,
@@ -529,6 +536,7 @@ def main(argv: list[str] | None = None) -> int:
         "reference": ref,
         "short": [_public(r) for r in short],
         "short_all_wall_s": {str(w): [r["wall_s"] for r in runs[w]] for w in (1, 2)},
+        "short_processes_wall_s": [r["wall_s"] for r in procs],
     }
     # peak_rss_mb: the full experiment's (serial) run, main process and tree alike;
     # the short runs' (with --workers 2: main process, fork server, two workers) apart

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -137,10 +138,12 @@ def take(sc: Scenarios, rows: np.ndarray) -> Scenarios:
 #: a small number for each configuration seen: cache keys hold it instead of the
 #: configuration, whose hash (of every field) would be computed at each lookup
 _CONFIG_TOKENS: dict[SimConfig, int] = {}
+_TOKENS_LOCK = threading.Lock()
 
 
 def _config_token(config: SimConfig) -> int:
-    return _CONFIG_TOKENS.setdefault(config, len(_CONFIG_TOKENS))
+    with _TOKENS_LOCK:
+        return _CONFIG_TOKENS.setdefault(config, len(_CONFIG_TOKENS))
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,6 +163,7 @@ class _World:
 
 class WorldCache:
     """The worlds of recently seen seeds, per configuration, least recently used out.
+    Safe to share between threads (one lock around the table and its counts).
 
     Args:
         capacity: episodes kept (about 3 KB each); 0 keeps none.
@@ -170,6 +174,7 @@ class WorldCache:
             raise ValueError("capacity must be >= 0")
         self.capacity = capacity
         self._worlds: OrderedDict[tuple[object, ...], _World] = OrderedDict()
+        self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
 
@@ -177,21 +182,30 @@ class WorldCache:
         return len(self._worlds)
 
     def clear(self) -> None:
-        self._worlds.clear()
+        with self._lock:
+            self._worlds.clear()
 
     def get(self, key: tuple[object, ...]) -> _World | None:
-        w = self._worlds.get(key)
-        if w is not None:
-            self._worlds.move_to_end(key)
-        return w
+        with self._lock:
+            w = self._worlds.get(key)
+            if w is not None:
+                self._worlds.move_to_end(key)
+            return w
 
     def put(self, key: tuple[object, ...], world: _World) -> None:
         if self.capacity == 0:
             return
-        self._worlds[key] = world
-        self._worlds.move_to_end(key)
-        while len(self._worlds) > self.capacity:
-            self._worlds.popitem(last=False)
+        with self._lock:
+            self._worlds[key] = world
+            self._worlds.move_to_end(key)
+            while len(self._worlds) > self.capacity:
+                self._worlds.popitem(last=False)
+
+    def count(self, hits: int, misses: int) -> None:
+        """Add a lookup's hits and misses to the counts."""
+        with self._lock:
+            self.hits += hits
+            self.misses += misses
 
 
 def _cache_capacity() -> int:
@@ -260,8 +274,7 @@ def _cached_worlds(
             missing[k] = s
         else:
             worlds[k] = w
-    cache.hits += len(worlds)
-    cache.misses += len(missing)
+    cache.count(len(worlds), len(missing))
     if missing:
         sc, states, streams = _generate(list(missing.values()), config)
         for i, k in enumerate(missing):

@@ -57,15 +57,17 @@ _numba_cache.drop_stale(
 
 
 def _njit_no_nrt(fn: F) -> F:
-    """``njit(cache=True)`` without numba's reference counting of arrays (``_nrt=False``):
-    the loop allocates nothing, and its inlined helpers unpack dozens of arrays from
-    their argument tuples per episode and step, each an atomic increment and decrement
-    otherwise (about 0.3 µs a decision). Where numba refuses the option, plain njit."""
-    options: dict[str, Any] = {"cache": True, "_nrt": False}
+    """``njit(cache=True, nogil=True)`` without numba's reference counting of arrays
+    (``_nrt=False``): the loop allocates nothing, and its inlined helpers unpack dozens
+    of arrays from their argument tuples per episode and step, each an atomic increment
+    and decrement otherwise (about 0.3 µs a decision). It touches no Python object, so it
+    runs without the GIL: jobs on threads run it in parallel (``--workers``). Where numba
+    refuses the options, plain njit."""
+    options: dict[str, Any] = {"cache": True, "_nrt": False, "nogil": True}
     try:
         return cast(F, njit(**options)(fn))
     except (KeyError, TypeError, ValueError):
-        return cast(F, njit(cache=True)(fn))
+        return cast(F, njit(cache=True, nogil=True)(fn))
 
 
 def _inline(fn: F) -> F:

@@ -13,9 +13,11 @@ batches of work and returns the results in batch order. Typical use::
 
 API:
 
-- :func:`make_executor` ``(workers=1, scheduler=None, *, connect_timeout=5.0,
-  preload=()) -> WorkerPool``: ``workers == 1`` and no scheduler: serial, in this process;
-  ``workers > 1``: that many local processes; ``scheduler="local"``: a dask
+- :func:`make_executor` ``(workers=1, scheduler=None, *, threads=False,
+  connect_timeout=5.0, preload=()) -> WorkerPool``: ``workers == 1`` and no scheduler:
+  serial, in this process; ``workers > 1``: that many local processes, or with ``threads``
+  that many threads of this process (for functions that release the GIL, such as a numba
+  kernel compiled ``nogil``); ``scheduler="local"``: a dask
   ``LocalCluster`` (``workers`` processes, 2 when ``workers`` is 1) started here and stopped
   on exit; ``scheduler="tcp://HOST:PORT"``: an existing dask cluster (``workers`` is then
   ignored). An unreachable scheduler, a bad address or a missing dask install is a
@@ -61,6 +63,7 @@ from concurrent.futures import (
     Executor,
     Future,
     ProcessPoolExecutor,
+    ThreadPoolExecutor,
     as_completed,
 )
 from typing import TYPE_CHECKING, Any, Literal, ParamSpec, TypeVar
@@ -77,13 +80,14 @@ __all__ = [
     "make_executor",
     "map_batches",
     "prepare_workers",
+    "usable_cores",
 ]
 
 T = TypeVar("T")
 R = TypeVar("R")
 P = ParamSpec("P")
 
-PoolKind = Literal["serial", "processes", "dask-local", "dask"]
+PoolKind = Literal["serial", "threads", "processes", "dask-local", "dask"]
 
 _log = logging.getLogger(__name__)
 
@@ -148,6 +152,14 @@ class SerialExecutor(Executor):
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         self._shut_down = True
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system tells it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
 
 
 def _limit_worker_threads() -> None:
@@ -222,15 +234,17 @@ def _lost_task_errors() -> tuple[type[BaseException], ...]:
 
 
 class WorkerPool(Executor):
-    """The executor of a run: serial, local processes or a dask cluster (see :func:`make_executor`).
+    """The executor of a run: serial, local threads or processes, or a dask cluster (see
+    :func:`make_executor`).
 
     A context manager; leaving it stops the processes (and a local dask cluster) it started.
     ``submit`` goes to the current underlying :attr:`executor`; :meth:`restart` replaces that
     executor, which :meth:`map_batches` does by itself when a local worker process dies.
 
     Attributes:
-        kind: ``"serial"``, ``"processes"``, ``"dask-local"`` or ``"dask"``.
-        n_workers: worker processes (for an existing dask cluster: those connected at start).
+        kind: ``"serial"``, ``"threads"``, ``"processes"``, ``"dask-local"`` or ``"dask"``.
+        n_workers: worker threads or processes (for an existing dask cluster: those
+            connected at start).
         restarts: how many times the underlying executor has been replaced.
     """
 
@@ -239,6 +253,7 @@ class WorkerPool(Executor):
         workers: int = 1,
         scheduler: str | None = None,
         *,
+        threads: bool = False,
         connect_timeout: float = 5.0,
         preload: Sequence[str] = (),
     ) -> None:
@@ -253,7 +268,7 @@ class WorkerPool(Executor):
         self._mp_context: multiprocessing.context.BaseContext | None = None
         self.kind: PoolKind
         if scheduler is None:
-            self.kind = "serial" if workers == 1 else "processes"
+            self.kind = "serial" if workers == 1 else "threads" if threads else "processes"
             self.n_workers = workers
             if self.kind == "processes":
                 self._mp_context = _process_context(preload)
@@ -321,6 +336,8 @@ class WorkerPool(Executor):
     def _new_executor(self) -> Executor:
         if self.kind == "serial":
             return SerialExecutor()
+        if self.kind == "threads":
+            return ThreadPoolExecutor(max_workers=self.n_workers, thread_name_prefix="zeigler")
         if self.kind == "processes":
             return ProcessPoolExecutor(
                 max_workers=self.n_workers,
@@ -341,6 +358,8 @@ class WorkerPool(Executor):
         """One line for logs, e.g. ``"2 local processes"``."""
         if self.kind == "serial":
             return "serial (this process)"
+        if self.kind == "threads":
+            return f"{self.n_workers} threads"
         if self.kind == "processes":
             return f"{self.n_workers} local processes"
         where = "local dask cluster" if self.kind == "dask-local" else "dask cluster"
@@ -409,18 +428,22 @@ def make_executor(
     workers: int = 1,
     scheduler: str | None = None,
     *,
+    threads: bool = False,
     connect_timeout: float = 5.0,
     preload: Sequence[str] = (),
 ) -> WorkerPool:
     """The executor of a run, to be used as a context manager.
 
     Args:
-        workers: local worker processes; 1 (the default) runs serially in this process. With
+        workers: local worker processes (threads with ``threads``); 1 (the default) runs
+            serially in this process. With
             ``scheduler="local"`` the number of dask workers (1 means
             :data:`DEFAULT_LOCAL_CLUSTER_WORKERS`); ignored with a scheduler address.
         scheduler: ``None`` (no dask), ``"local"`` (a ``LocalCluster`` of single-threaded
             worker processes, stopped when the context exits) or the address of an existing
             dask scheduler, e.g. ``"tcp://10.0.0.5:8786"``.
+        threads: local workers are threads of this process: no pickling, one memory
+            (caches shared), parallel only where the work releases the GIL.
         connect_timeout: seconds to wait for a scheduler to answer, and for it to have a worker.
         preload: modules local worker processes import before their first task (the fork
             server's preload, :func:`_process_context`): a warm-up that would otherwise
@@ -430,7 +453,9 @@ def make_executor(
         ZeiglerError: bad ``workers``, dask not installed, an invalid or unreachable scheduler
             address, or a scheduler without workers.
     """
-    return WorkerPool(workers, scheduler, connect_timeout=connect_timeout, preload=preload)
+    return WorkerPool(
+        workers, scheduler, threads=threads, connect_timeout=connect_timeout, preload=preload
+    )
 
 
 # ---------------------------------------------------------------------------- map

@@ -14,6 +14,7 @@ to rules that fired on the recorded problems, as the racing learner requires.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 from itertools import product
 
 import numpy as np
@@ -184,14 +185,22 @@ def include_state(rule: Rule, schema: Schema, state: Mapping[str, int]) -> Rule 
     return Rule(tuple(conds), rule.actions, rule.strength)
 
 
-def _all_actions(schema: Schema) -> list[Action]:
-    """Every action setting every control variable (the grid of their domains)."""
+@lru_cache(maxsize=16)
+def _all_actions(schema: Schema) -> tuple[Action, ...]:
+    """Every action setting every control variable (the grid of their domains); made once
+    per schema (proposals ask for it thousands of times a generation)."""
     names = schema.action_names
     domains = [schema.actions[k].domain.values for k in range(len(names))]
-    return [
+    return tuple(
         Action(tuple(Setting(n, int(v)) for n, v in zip(names, combo, strict=True)))
         for combo in product(*domains)
-    ]
+    )
+
+
+@lru_cache(maxsize=16)
+def _action_effects(schema: Schema) -> tuple[tuple[int, ...], ...]:
+    """:func:`_effective` of each of :func:`_all_actions`, in the same order."""
+    return tuple(_effective(a, schema) for a in _all_actions(schema))
 
 
 def _effective(action: Action, schema: Schema) -> tuple[int, ...]:
@@ -212,7 +221,8 @@ def change_action(rule: Rule, schema: Schema, rng: np.random.Generator) -> Rule 
     if not rule.actions:
         return None
     old = _effective(rule.actions[0], schema)
-    others = [a for a in _all_actions(schema) if _effective(a, schema) != old]
+    effects = _action_effects(schema)
+    others = [a for a, e in zip(_all_actions(schema), effects, strict=True) if e != old]
     if not others:
         return None
     new = _compact(others[int(rng.integers(len(others)))])

@@ -186,11 +186,12 @@ def check_new_directory(path: Path) -> None:
         )
 
 
-def warm_workers(workers: int, scheduler: str | None) -> None:
-    """Start local worker processes loading :data:`WORKER_PRELOAD` while a run is set up."""
+def warm_workers(workers: int, scheduler: str | None, *, processes: bool = False) -> None:
+    """Start local worker processes loading :data:`WORKER_PRELOAD` while a run is set up
+    (nothing to do for threads, which share this process's)."""
     from zeigler.parallel import prepare_workers
 
-    if workers > 1 and scheduler is None:
+    if workers > 1 and scheduler is None and processes:
         prepare_workers(WORKER_PRELOAD)
 
 
@@ -263,15 +264,23 @@ class Run:
 
     @classmethod
     def new(
-        cls, path: str | Path, spec: RunSpec, *, workers: int = 1, scheduler: str | None = None
+        cls,
+        path: str | Path,
+        spec: RunSpec,
+        *,
+        workers: int = 1,
+        scheduler: str | None = None,
+        processes: bool = False,
     ) -> Run:
         """Start a run in ``path`` (absent or empty); ``config.json`` is written once the
-        workers and the learners are there."""
+        workers and the learners are there. ``workers`` > 1 without a ``scheduler`` are
+        threads of this process, with every learner on its own thread (processes with
+        ``processes``); the results are the same whatever the workers."""
         path = Path(path)
         check_new_directory(path)
         held = ExitStack()
         try:
-            co = _coevolution(spec, held, workers, scheduler, None)
+            co = _coevolution(spec, held, (workers, scheduler, processes), None)
             rd = RunDirectory.create(path, spec.to_json(), command=_NEW)
             held.callback(rd.close)
         except BaseException:
@@ -288,6 +297,7 @@ class Run:
         check: Callable[[RunSpec, Path], None] | None = None,
         workers: int = 1,
         scheduler: str | None = None,
+        processes: bool = False,
     ) -> Run:
         """Continue the run in ``path`` from its last checkpoint, to ``generations`` (default:
         the plan it last ran to). ``check(spec, path)`` sees the stored configuration
@@ -305,7 +315,7 @@ class Run:
             if check is not None:
                 check(spec, rd.path)
             planned, state, lines = _saved(rd, spec, generations)
-            co = _coevolution(spec, held, workers, scheduler, state)
+            co = _coevolution(spec, held, (workers, scheduler, processes), state)
             if state is not None:
                 from zeigler.runcheck import check_restored
 
@@ -414,23 +424,28 @@ def _saved(
 def _coevolution(
     spec: RunSpec,
     held: ExitStack,
-    workers: int,
-    scheduler: str | None,
+    pool_args: tuple[int, str | None, bool],
     state: Mapping[str, Any] | None,
 ) -> Coevolution:
-    """The executor (kept open by ``held``), one robot task per task in use, the state
-    collector of two or more species, and the coordinator, new or from ``state``."""
+    """The executor (kept open by ``held``; ``pool_args`` are the workers, the scheduler
+    and whether local workers are processes), one robot task per task in use, the state
+    collector of two or more species, and the coordinator, new or from ``state``; with
+    worker threads the learners run concurrently."""
     from zeigler.coevolve.collect import RobotStateCollector
     from zeigler.parallel import make_executor
     from zeigler.robot_task import RobotTask
 
-    pool = held.enter_context(make_executor(workers, scheduler, preload=WORKER_PRELOAD))
+    workers, scheduler, processes = pool_args
+    pool = held.enter_context(
+        make_executor(workers, scheduler, threads=not processes, preload=WORKER_PRELOAD)
+    )
     executor = None if pool.kind == "serial" else pool
     several = len(spec.species) > 1
     names: Iterable[str] = {s.task for s in spec.species} | ({"combined"} if several else set())
     tasks = {t: RobotTask(t, spec.sim, executor=executor) for t in sorted(names)}
     collector = RobotStateCollector(spec.sim, executor=executor) if several else None
     args = (spec.species, tasks, spec.zeigler, spec.coevolution, spec.seed, collector)
+    concurrent = pool.kind == "threads"
     if state is None:
-        return Coevolution(*args)
-    return Coevolution.from_state_dict(state, *args)
+        return Coevolution(*args, concurrent=concurrent)
+    return Coevolution.from_state_dict(state, *args, concurrent=concurrent)

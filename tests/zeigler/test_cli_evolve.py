@@ -46,7 +46,8 @@ def snapshot(d: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def base_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("runs") / "base"
-    assert evolve(*SEEDS, *TINY, "--generations", "3", "--out", str(out), "--quiet") == 0
+    argv = [*SEEDS, *TINY, "--generations", "3", "--out", str(out), "--quiet", "--workers", "1"]
+    assert evolve(*argv) == 0
     return out
 
 
@@ -298,12 +299,12 @@ def test_ctrl_c_stops_after_the_generation_with_everything_saved(tmp_path: Path)
     assert len((out / "history.jsonl").read_text().splitlines()) == 3 * (done + 1)
 
 
-def test_workers_do_not_change_the_results(base_run: Path, tmp_path: Path) -> None:
-    out = tmp_path / "two"
+@pytest.mark.parametrize("kind", [[], ["--processes"]], ids=["threads", "processes"])
+def test_workers_do_not_change_the_results(base_run: Path, tmp_path: Path, kind: list[str]) -> None:
+    out = tmp_path / "base"  # the serial run's name: the same curve title
     argv = [*SEEDS, *TINY, "--generations", "3", "--out", str(out), "--quiet", "--workers", "2"]
-    assert evolve(*argv) == 0
-    for name in (f"{AVOID}.rule", f"{TRACK}.rule", "collaboration.rule"):
-        assert (out / name).read_bytes() == (base_run / name).read_bytes()
+    assert evolve(*argv, *kind) == 0
+    same_run_directory(base_run, out)
 
 
 def _without_wall_clock(obj: object) -> object:

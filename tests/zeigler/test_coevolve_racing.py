@@ -37,7 +37,7 @@ CONFIG = ZeiglerConfig(
 )
 
 
-def make(seed: int = 3) -> Coevolution:
+def make(seed: int = 3, *, concurrent: bool = False) -> Coevolution:
     task = PursuitTask(max_step=10)
     return Coevolution(
         [LEFT, RIGHT],
@@ -46,6 +46,7 @@ def make(seed: int = 3) -> Coevolution:
         CoevolutionConfig(merge_problems=3),
         seed,
         PursuitStates(),
+        concurrent=concurrent,
     )
 
 
@@ -131,6 +132,27 @@ def test_runs_are_reproducible_and_resume_exactly() -> None:
         a.step()
         back.step()
     assert back.state_dict() == a.state_dict()
+
+
+def test_learners_on_their_own_threads_give_the_same_run() -> None:
+    a, b = make(5), make(5, concurrent=True)
+    for _ in range(4):
+        a.step()
+        b.step()
+        assert a.state_dict() == b.state_dict()
+
+
+def test_an_error_on_a_learner_thread_reaches_the_caller() -> None:
+    co = make(5, concurrent=True)
+    co.step()
+    assert co.collaboration is not None
+
+    def broken() -> list[object]:
+        raise ZeiglerError("the tracker broke")
+
+    co.species["right"].ask = broken  # type: ignore[method-assign]
+    with pytest.raises(ZeiglerError, match="the tracker broke"):
+        co.step()
 
 
 def test_held_out_maps_are_no_racer_problems() -> None:

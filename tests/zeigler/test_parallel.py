@@ -106,10 +106,15 @@ def dask_pool() -> Iterator[WorkerPool]:
         yield pool
 
 
-@pytest.fixture(params=["serial", "processes", "dask-local"])
+@pytest.fixture(params=["serial", "threads", "processes", "dask-local"])
 def any_pool(request: pytest.FixtureRequest) -> Iterator[WorkerPool]:
     if request.param == "serial":
         with make_executor() as pool:
+            yield pool
+    elif request.param == "threads":
+        with make_executor(workers=2, threads=True) as pool:
+            assert pool.kind == "threads" and pool.n_workers == 2
+            assert pool.describe() == "2 threads"
             yield pool
     else:
         name = "process_pool" if request.param == "processes" else "dask_pool"

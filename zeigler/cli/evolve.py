@@ -87,7 +87,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--seed", type=whole_number(0, MAX_SEED), help=f"the run's seed (default {DEFAULT_SEED})"
     )
     parser.add_argument(
-        "--workers", type=positive, default=1, help="local worker processes (default 1)"
+        "--workers",
+        type=positive,
+        help="workers: threads of this process (default: the cores it may use), with "
+        "--processes local processes, with --scheduler dask workers; the results do not "
+        "depend on them",
+    )
+    parser.add_argument(
+        "--processes",
+        action="store_true",
+        help="local workers are processes instead of threads (slower on one machine: "
+        "docs/scaling.md)",
     )
     parser.add_argument(
         "--scheduler", metavar="ADDR|local", help="a dask scheduler address, or 'local'"
@@ -261,9 +271,12 @@ def _count(n: int, noun: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from zeigler.cli._kernels import prepare_kernels
+    from zeigler.parallel import usable_cores
     from zeigler.run import Run, warm_workers
 
-    warm_workers(args.workers, args.scheduler)  # warm workers while the run is set up
+    if args.workers is None:
+        args.workers = usable_cores() if args.scheduler is None else 1
+    warm_workers(args.workers, args.scheduler, processes=args.processes)  # while it is set up
     if args.resume:
         if args.out is not None:
             raise ZeiglerError("--out and --resume cannot be used together")
@@ -273,10 +286,13 @@ def run(args: argparse.Namespace) -> int:
             check=lambda spec, path: _agree(args, spec, path),
             workers=args.workers,
             scheduler=args.scheduler,
+            processes=args.processes,
         )
     else:
         spec, out = _new_spec(args)
-        r = Run.new(out, spec, workers=args.workers, scheduler=args.scheduler)
+        r = Run.new(
+            out, spec, workers=args.workers, scheduler=args.scheduler, processes=args.processes
+        )
     with r:
         prepare_kernels()  # a first compilation is said before the display starts
         stop = _evolve(r, quiet=args.quiet)

@@ -86,6 +86,9 @@ class Coevolution:
         coevo: the coevolution's own parameters.
         seed: the run's seed.
         collector: runs representatives together (required with two or more species).
+        concurrent: each instance runs its generation's rounds on its own thread
+            (:func:`run_rounds`); for tasks whose executor is a thread pool. Results do
+            not depend on it.
     """
 
     def __init__(
@@ -98,6 +101,7 @@ class Coevolution:
         collector: StateCollector | None = None,
         *,
         factory: tuple[ZeiglerFactory, ZeiglerLoader] | None = None,
+        concurrent: bool = False,
         _state: Mapping[str, Any] | None = None,
     ) -> None:
         if not species:
@@ -108,6 +112,7 @@ class Coevolution:
         self.coevo = coevo
         self.seed = int(seed)
         self.collector = collector
+        self.concurrent = concurrent
         self._make, self._load = factory or learner_factory(config.model)
         if len(self.specs) > 1 and (collector is None or "combined" not in self.tasks):
             raise ZeiglerError("several species need a combined task and a state collector")
@@ -150,7 +155,7 @@ class Coevolution:
         collab = self.collaboration if self.collaboration_pending else None
         zs = ([collab] if collab is not None else []) + [self.species[n] for n in names]
         before = self._credit_snapshot()
-        run_rounds(zs)
+        run_rounds(zs, concurrent=self.concurrent)
         creport: GenerationReport | None = None
         fed = 0.0
         merge_before = self._last_merge
@@ -417,9 +422,20 @@ class Coevolution:
         collector: StateCollector | None = None,
         *,
         factory: tuple[ZeiglerFactory, ZeiglerLoader] | None = None,
+        concurrent: bool = False,
     ) -> Coevolution:
         """Rebuild a coordinator from :meth:`state_dict` (a checkpoint)."""
-        return cls(species, tasks, config, coevo, seed, collector, factory=factory, _state=state)
+        return cls(
+            species,
+            tasks,
+            config,
+            coevo,
+            seed,
+            collector,
+            factory=factory,
+            concurrent=concurrent,
+            _state=state,
+        )
 
     def _restore(self, state: Mapping[str, Any]) -> None:
         try:

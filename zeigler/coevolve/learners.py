@@ -3,6 +3,7 @@ learners answer, the class a model names, and the rounds of one generation."""
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -80,11 +81,21 @@ def learner_factory(model: str) -> tuple[ZeiglerFactory, ZeiglerLoader]:
     return Zeigler, load
 
 
-def run_rounds(instances: Sequence[Learner]) -> None:
-    """Run the open generation's rounds of every instance, each round's requests of all
-    of them evaluated in one :func:`evaluate_requests` call (one batch, cut into equal
-    jobs for the workers). Every problem depends only on its seed, so the results are
-    those of running the instances one after the other."""
+def run_rounds(instances: Sequence[Learner], *, concurrent: bool = False) -> None:
+    """Run the open generation's rounds of every instance.
+
+    By default each round's requests of all of them are evaluated in one
+    :func:`evaluate_requests` call (one batch, cut into equal jobs for the workers). With
+    ``concurrent`` every instance runs its own rounds on its own thread, so that one
+    instance's proposals and bookkeeping (Python, under the GIL) overlap another's
+    episodes (the compiled loop, without it); the tasks' executor should then be a thread
+    pool (``make_executor(threads=True)``). The instances share nothing but the tasks and
+    the world cache (thread-safe), and every problem depends only on its seed, so either
+    way the results are those of running the instances one after the other.
+    """
+    if concurrent and len(instances) > 1:
+        _run_concurrently(instances)
+        return
     active = list(instances)
     while active:
         asks = [(z, z.ask()) for z in active]
@@ -97,3 +108,29 @@ def run_rounds(instances: Sequence[Learner]) -> None:
             z.tell(flat[k : k + len(reqs)])
             k += len(reqs)
         active = [z for z, _ in asks]
+
+
+def _run_concurrently(instances: Sequence[Learner]) -> None:
+    """Each instance's rounds on a thread of its own; once all have stopped, the error of
+    the first instance (in order) that raised one is raised. The threads are daemons: an
+    aborted run (a second Ctrl-C) exits without waiting for them, and nothing is saved
+    from a generation that did not end."""
+    errors: dict[int, BaseException] = {}
+
+    def rounds(k: int, z: Learner) -> None:
+        try:
+            while reqs := z.ask():
+                z.tell(evaluate_requests(reqs))
+        except BaseException as exc:  # re-raised in the calling thread
+            errors[k] = exc
+
+    threads = [
+        threading.Thread(target=rounds, args=(k, z), name=f"zeigler-{z.name}", daemon=True)
+        for k, z in enumerate(instances)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if errors:
+        raise errors[min(errors)]
