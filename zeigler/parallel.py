@@ -77,6 +77,7 @@ __all__ = [
     "SerialExecutor",
     "WorkerPool",
     "batch_ranges",
+    "limit_malloc_arenas",
     "make_executor",
     "map_batches",
     "prepare_workers",
@@ -160,6 +161,32 @@ def usable_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return max(1, os.cpu_count() or 1)
+
+
+#: glibc's ``mallopt`` parameter for the number of malloc arenas (``M_ARENA_MAX``).
+_M_ARENA_MAX = -8
+#: Malloc arenas a process with worker threads keeps (see :func:`limit_malloc_arenas`).
+THREAD_ARENAS = 2
+
+
+def limit_malloc_arenas(n: int = THREAD_ARENAS) -> bool:
+    """Let glibc's malloc keep at most ``n`` arenas in this process; True if it took.
+
+    glibc gives each thread that allocates its own arena, up to eight per core, and
+    memory freed in one arena is not reused by another, so a run whose learners and jobs
+    allocate on several threads holds more memory than a serial one (docs/scaling.md,
+    "Per worker"). A ``MALLOC_ARENA_MAX`` set in the environment is the user's and is
+    left alone; elsewhere than glibc this does nothing.
+    """
+    if os.environ.get("MALLOC_ARENA_MAX") or not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(_M_ARENA_MAX, n))
 
 
 def _limit_worker_threads() -> None:
@@ -337,6 +364,7 @@ class WorkerPool(Executor):
         if self.kind == "serial":
             return SerialExecutor()
         if self.kind == "threads":
+            limit_malloc_arenas()
             return ThreadPoolExecutor(max_workers=self.n_workers, thread_name_prefix="zeigler")
         if self.kind == "processes":
             return ProcessPoolExecutor(
