@@ -197,12 +197,6 @@ def _all_actions(schema: Schema) -> tuple[Action, ...]:
     )
 
 
-@lru_cache(maxsize=16)
-def _action_effects(schema: Schema) -> tuple[tuple[int, ...], ...]:
-    """:func:`_effective` of each of :func:`_all_actions`, in the same order."""
-    return tuple(_effective(a, schema) for a in _all_actions(schema))
-
-
 def _effective(action: Action, schema: Schema) -> tuple[int, ...]:
     d = action.as_dict()
     return tuple(int(d.get(a, 0)) for a in schema.action_names)
@@ -221,8 +215,7 @@ def change_action(rule: Rule, schema: Schema, rng: np.random.Generator) -> Rule 
     if not rule.actions:
         return None
     old = _effective(rule.actions[0], schema)
-    effects = _action_effects(schema)
-    others = [a for a, e in zip(_all_actions(schema), effects, strict=True) if e != old]
+    others = [a for a in _all_actions(schema) if _effective(a, schema) != old]
     if not others:
         return None
     new = _compact(others[int(rng.integers(len(others)))])

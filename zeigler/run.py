@@ -280,7 +280,7 @@ class Run:
         check_new_directory(path)
         held = ExitStack()
         try:
-            co = _coevolution(spec, held, (workers, scheduler, processes), None)
+            co = _coevolution(spec, held, None, workers, scheduler, processes)
             rd = RunDirectory.create(path, spec.to_json(), command=_NEW)
             held.callback(rd.close)
         except BaseException:
@@ -315,7 +315,7 @@ class Run:
             if check is not None:
                 check(spec, rd.path)
             planned, state, lines = _saved(rd, spec, generations)
-            co = _coevolution(spec, held, (workers, scheduler, processes), state)
+            co = _coevolution(spec, held, state, workers, scheduler, processes)
             if state is not None:
                 from zeigler.runcheck import check_restored
 
@@ -424,18 +424,19 @@ def _saved(
 def _coevolution(
     spec: RunSpec,
     held: ExitStack,
-    pool_args: tuple[int, str | None, bool],
     state: Mapping[str, Any] | None,
+    workers: int,
+    scheduler: str | None,
+    processes: bool,
 ) -> Coevolution:
-    """The executor (kept open by ``held``; ``pool_args`` are the workers, the scheduler
-    and whether local workers are processes), one robot task per task in use, the state
+    """The executor (kept open by ``held``: ``workers`` threads, or processes with
+    ``processes``, or a dask ``scheduler``), one robot task per task in use, the state
     collector of two or more species, and the coordinator, new or from ``state``; with
     worker threads the learners run concurrently."""
     from zeigler.coevolve.collect import RobotStateCollector
     from zeigler.parallel import make_executor
     from zeigler.robot_task import RobotTask
 
-    workers, scheduler, processes = pool_args
     pool = held.enter_context(
         make_executor(workers, scheduler, threads=not processes, preload=WORKER_PRELOAD)
     )
